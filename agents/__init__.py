@@ -1,0 +1,1 @@
+"""Controller agents: the neural-abstraction agent and RL baselines."""

@@ -1,0 +1,1 @@
+"""Neural abstraction: ReLU model, cells, planning and robust transition control."""
