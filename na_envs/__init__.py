@@ -1,1 +1,28 @@
-"""Registered Gymnasium environments of na-control (placeholder; the env helper fills this in)."""
+"""na_envs - Gymnasium environments of the neural-abstraction benchmarks (Farid & Jungers, sec. 6).
+
+``import na_envs`` registers (namespace ``na_envs``)::
+
+    na_envs/Vehicle-v0           kinematic vehicle, eq. (53)              max_episode_steps 400
+    na_envs/InvertedPendulum-v0  inverted pendulum, eq. (56) + friction   max_episode_steps 300
+    na_envs/Leg-v0               MuJoCo double-pendulum leg, eq. (54-55)  max_episode_steps 300
+
+so both ``gymnasium.make("na_envs/Vehicle-v0")`` (after ``import na_envs``) and
+``gymnasium.make("na_envs:na_envs/Vehicle-v0")`` work; kwargs (and ``max_episode_steps``) go
+through ``gymnasium.make``. Each unwrapped env has a ``task`` (:class:`na_envs.task.Task`).
+The envs never import the agents. mujoco is imported only when the leg env is made.
+"""
+from gymnasium.envs.registration import register, registry
+
+from .task import Box, Polytope, Task
+
+__all__ = ["Box", "Polytope", "Task", "ENV_IDS"]
+
+ENV_IDS = {
+    "na_envs/Vehicle-v0": ("na_envs.vehicle:VehicleEnv", 400),
+    "na_envs/InvertedPendulum-v0": ("na_envs.inverted_pendulum:InvertedPendulumEnv", 300),
+    "na_envs/Leg-v0": ("na_envs.leg:LegEnv", 300),
+}
+
+for _env_id, (_entry_point, _steps) in ENV_IDS.items():
+    if _env_id not in registry:
+        register(id=_env_id, entry_point=_entry_point, max_episode_steps=_steps)

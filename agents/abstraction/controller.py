@@ -1,0 +1,212 @@
+"""Hybrid transition controller: tube-MPC nominal + minimax error feedback (eqs. 31, 52).
+
+    u = u_bar - K_e (x - x_bar)        (sign convention of ``minimax``: u~ = -K_e x~, eq. 45)
+
+Scheme (tube-MPC with a propagated nominal):
+* The nominal state x_bar is propagated by the nominal model: after each step x_bar <- the plan's
+  x_bar_1, and the error set E (zonotope, starts at {0}) <- (A - B K) E + W (order-reduced outer
+  approximation), or stays the fixed tube Z.  Each step re-solves the QP from (x_bar, E).
+* The nominal is re-initialised at the measured state (x_bar = x, E = {0}) when the error leaves the
+  tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
+  from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
+* Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
+  (status "fallback_shifted"); when it is used up, u_ref (or the last action) clipped to the input
+  box (status "fallback_hold"), and the nominal is re-initialised at the next step.  Never raises.
+* Saturation: u is clipped to [u_low, u_high]; ``saturations`` counts the steps where it happened.
+
+Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
+scheme), ``modes`` (an explicit sequence, truncated/extended with its last mode to the horizon),
+or ``locate`` (+ ``allowed``): the mode-sequence iteration of ``TubeMPC.solve_sequence``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .tube_mpc import MPCSolution, Terminal, TubeMPC, affine_map, mode_key, reduce_zonotope
+
+__all__ = ["HybridController", "StepInfo"]
+
+
+@dataclass
+class StepInfo:
+    status: str                     # QP/solution status or fallback_shifted / fallback_hold
+    mode: object                    # key of the mode of step 0
+    x_bar: np.ndarray               # nominal state used at this step
+    u_bar: np.ndarray
+    tube_halfwidth: np.ndarray      # interval hull of the error set at this step
+    saturated: bool
+    reinitialised: bool
+    solve_time: float
+    horizon: int = 0
+    terminal_reached: bool = False
+    qp_iterations: int = 0
+    solution: MPCSolution | None = field(default=None, repr=False)
+
+
+class HybridController:
+    """u = u_bar - K_e (x - x_bar) around the tube-MPC nominal; see module docstring.
+
+    mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
+    tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
+    MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
+    """
+
+    def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
+                 max_generators: int | None = None, tube_tol: float = 1e-9):
+        if reinit not in ("tube_exit", "always"):
+            raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
+        self.mpc = mpc
+        n, m = mpc.n, mpc.m
+        if gain is None:
+            self._gain = mpc.gain
+        elif callable(gain):
+            self._gain = lambda md: np.asarray(gain(md), float)
+        else:
+            K = np.asarray(gain, float)
+            if K.shape != (m, n) or not np.all(np.isfinite(K)):
+                raise ValueError(f"gain must be a finite {m}x{n} matrix, got shape {K.shape}")
+            self._gain = lambda md: K
+        self.u_low = mpc.u_low if u_low is None else np.asarray(u_low, float)
+        self.u_high = mpc.u_high if u_high is None else np.asarray(u_high, float)
+        self.reinit = reinit
+        self.max_generators = max_generators or 8 * n
+        self.tube_tol = tube_tol
+        self._goal: dict = {}
+        self.reset()
+
+    # ------------------------------------------------------------ goal / state
+    def set_transition(self, *, mode=None, terminal: Terminal | None = None, modes=None,
+                       locate: Callable | None = None, allowed: Callable | None = None,
+                       x_ref=None, u_ref=None):
+        """Set the current goal (one of ``mode``, ``modes``, ``locate``); keeps the nominal."""
+        if sum(v is not None for v in (mode, modes, locate)) != 1:
+            raise ValueError("give exactly one of mode, modes, locate")
+        x_ref, u_ref = self.mpc._refs(x_ref, u_ref)
+        self._goal = dict(mode=mode, terminal=terminal, modes=None if modes is None else list(modes),
+                          locate=locate, allowed=allowed, x_ref=x_ref, u_ref=u_ref)
+        self._hint = None
+
+    def reset(self, x=None):
+        self.x_bar = None if x is None else np.asarray(x, float).copy()
+        self.E = np.zeros((self.mpc.n, 0))
+        self.plan: MPCSolution | None = None
+        self._plan_step = 0
+        self._hint = None
+        self.last_u = None
+        self.saturations = 0
+        self.steps = 0
+        self.fallbacks = 0
+        self.reinits = 0
+
+    # ------------------------------------------------------------ internals
+    def _error_box(self):
+        if self._fixed_Z is not None:
+            return np.abs(self._fixed_Z).sum(1)
+        return np.abs(self.E).sum(1)
+
+    @property
+    def _fixed_Z(self):
+        if self.mpc.tube == "stagewise" or self.plan is None:
+            return None
+        md = self.plan.modes[0] if self.plan.modes else None
+        Z = self.mpc.fixed_tube(md) if md is not None and self.mpc._K is not None else None
+        return None if Z is None else Z[0]
+
+    def _solve(self, x_bar):
+        g = self._goal
+        if not g:
+            raise ValueError("call set_transition(...) before step()")
+        N = self.mpc.N
+        if g["mode"] is not None:
+            sol = self.mpc.solve_transition(x_bar, g["mode"], g["terminal"], g["x_ref"], g["u_ref"],
+                                            self.E, horizon_hint=self._hint)
+        elif g["modes"] is not None:
+            ms = g["modes"][:N] + [g["modes"][-1]] * max(0, N - len(g["modes"]))
+            sol = self.mpc.solve(x_bar, ms, g["terminal"], g["x_ref"], g["u_ref"], self.E,
+                                 terminal_soft=g["terminal"] is not None)
+        else:
+            u_init = None
+            if self.plan is not None and self.plan.u_bar is not None:
+                u_init = self.plan.u_bar[self._plan_step + 1:]
+                if len(u_init) == 0:
+                    u_init = None
+            cur = self.plan.modes[min(self._plan_step + 1, len(self.plan.modes) - 1)] \
+                if self.plan is not None and self.plan.modes else None
+            sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
+                                          g["x_ref"], g["u_ref"], self.E, u_init=u_init,
+                                          current_mode=cur)
+        return sol
+
+    # ------------------------------------------------------------ step
+    def step(self, x):
+        """One control step at measured state x -> (u, StepInfo).  Never raises on solver failure."""
+        t0 = time.perf_counter()
+        x = np.asarray(x, float).ravel()
+        if x.size != self.mpc.n or not np.all(np.isfinite(x)):
+            raise ValueError(f"state must be a finite vector of length {self.mpc.n}, got {x}")
+        reinit = False
+        E_saved, x_bar_saved = self.E, self.x_bar
+        if self.x_bar is None or self.reinit == "always":
+            reinit = True
+        elif np.any(np.abs(x - self.x_bar) > self._error_box() + self.tube_tol):
+            reinit = True
+        if reinit:
+            self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
+        sol = self._solve(self.x_bar)
+        if not sol.ok and not reinit:
+            reinit = True
+            self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
+            sol = self._solve(self.x_bar)
+        if reinit:
+            self.reinits += 1
+        qp_it = sol.qp_iterations
+        if sol.ok:
+            status = sol.status
+            self.plan, self._plan_step = sol, 0
+            u_bar, x_next, md = sol.u_bar[0], sol.x_bar[1], sol.modes[0]
+            box = sol.tube_halfwidth[0]
+            self._hint = max(sol.horizon - 1, 1)
+        else:
+            self.fallbacks += 1
+            p, k = self.plan, self._plan_step + 1
+            if p is not None and p.u_bar is not None and k < len(p.u_bar):
+                status = "fallback_shifted"
+                self._plan_step = k
+                u_bar, x_next, md = p.u_bar[k], p.x_bar[k + 1], p.modes[k]
+                # the shifted plan's nominal is where the nominal would be: keep tracking it
+                box = p.tube_halfwidth[k] if p.tube_halfwidth is not None else self._error_box()
+                # back to the nominal (and error set) the plan was made for
+                self.x_bar, self.E = p.x_bar[k].copy(), E_saved
+                if x_bar_saved is None or not np.allclose(x_bar_saved, p.x_bar[k]):
+                    self.E = np.zeros((self.mpc.n, 0))
+            else:
+                status = "fallback_hold"
+                u_bar = self._goal["u_ref"] if self.last_u is None else self.last_u
+                u_bar = np.clip(u_bar, self.u_low, self.u_high)
+                x_next, md, box = None, None, self._error_box()
+                self.plan = None
+        K = self._gain(md) if md is not None else None
+        u = u_bar - K @ (x - self.x_bar) if K is not None else np.array(u_bar, float)
+        u_sat = np.clip(u, self.u_low, self.u_high)
+        saturated = bool(np.any(np.abs(u_sat - u) > 1e-12))
+        self.saturations += saturated
+        info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
+                        np.array(u_bar, float), np.array(box, float), saturated, reinit,
+                        time.perf_counter() - t0, sol.horizon if sol.ok else 0,
+                        bool(sol.ok and sol.terminal_reached and sol.horizon <= 1), qp_it, sol)
+        # propagate the nominal and its error set
+        if x_next is None:
+            self.x_bar = None
+        else:
+            A, B, _ = affine_map(md)
+            AK = A - B @ K
+            self.E = reduce_zonotope(np.hstack([AK @ self.E, np.diag(self.mpc.eps)]),
+                                     self.max_generators)
+            self.x_bar = np.array(x_next, float)
+        self.last_u = u_sat
+        self.steps += 1
+        return u_sat, info

@@ -1,0 +1,617 @@
+"""The cell complex of a ReLU network over the joint state-input box D = X x U (section 3.2).
+
+A cell is an activation pattern (eq. 12) whose polytope {z in D : every bit has its sign} has a
+Chebyshev radius > tol; on it the net is affine, x_next = A x + B u + c (eq. 14).
+
+Bits: the n_neurons neurons first (network order), then one bit per face of each task region.
+Bit k has a hyperplane s_k(z) = a_k.z + beta_k (for neurons of layer l it depends on the bits of
+layers < l, eq. 19); bit k is 1 iff s_k(z) >= 0.  For a region {x : H x <= h} given in STATE
+coordinates, face r has s_r(z) = H_r x - h_r (zeros for the input columns), so bit 1 means
+"outside that face" and a cell lies inside the region iff all the region's bits are 0.
+A face that does not cut D simply gives a bit that is constant on D (no extra cells).
+
+Two ways to get cells, the same :class:`Cell` objects:
+
+* eager, :meth:`CellComplex.enumerate`: the BSP of Fig. 6, bit by bit (layer by layer for deep
+  nets), breadth-first and vectorised.  Known interior points ("witnesses": random points of D
+  and every Chebyshev centre found so far) decide most splits without an LP: a child holding a
+  witness with slack > tol is non-empty.  Only a side with no witness costs one Chebyshev LP.
+* lazy, :meth:`cell_at`, :meth:`cell`, :meth:`neighbours` (Def. 11), cached.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from . import lp
+from .network import ReLUNetwork
+from .polytope import HPolytope, normalise_rows
+
+
+def pattern_key(pattern) -> str:
+    """Bit string of a pattern, as in the paper ("0100111001")."""
+    return np.asarray(pattern, dtype=bool).astype(np.uint8).tobytes().translate(bytes.maketrans(b"\x00\x01", b"01")).decode()
+
+
+def key_pattern(key: str) -> np.ndarray:
+    return np.frombuffer(key.encode(), dtype=np.uint8) == ord("1")
+
+
+class Cell:
+    """One cell: pattern, key, affine map (A, B, c), and (computed on first use) its polytope with
+    essential rows only, `facet_bits` (per polytope row: the bit it comes from, -1 for a domain
+    wall), Chebyshev `centre`/`radius`, and per facet a relative-interior point (`facet_points`)."""
+
+    def __init__(self, complex_: "CellComplex", pattern: np.ndarray, interior_point: np.ndarray,
+                 full: HPolytope | None = None, bits: np.ndarray | None = None, ball=None):
+        self._cx = complex_
+        self.pattern = pattern
+        self.key = pattern_key(pattern)
+        self.interior_point = interior_point    # a point strictly inside (slack > tol)
+        self._full, self._bits = full, bits     # all rows (normalised, deduplicated) and their bits
+        self._ball = ball
+        self._ess = None
+        self._affine = None
+
+    def __repr__(self) -> str:
+        return f"Cell({self.key})"
+
+    @property
+    def full_polytope(self) -> HPolytope:
+        """All rows (walls and every bit), normalised and deduplicated; see `full_bits`."""
+        if self._full is None:
+            self._full, self._bits = self._cx.cell_polytope(self.pattern)
+        return self._full
+
+    @property
+    def full_bits(self) -> np.ndarray:
+        self.full_polytope
+        return self._bits
+
+    # affine map ----------------------------------------------------------
+    def _aff(self):
+        if self._affine is None:
+            self._affine = self._cx.network.affine(self.pattern)
+        return self._affine
+
+    @property
+    def A(self) -> np.ndarray:
+        return self._aff()[0]
+
+    @property
+    def B(self) -> np.ndarray:
+        return self._aff()[1]
+
+    @property
+    def c(self) -> np.ndarray:
+        return self._aff()[2]
+
+    # geometry ---------------------------------------------------------------
+    def _ballc(self):
+        if self._ball is None:
+            self._ball = self.full_polytope.chebyshev_ball()
+        return self._ball
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self._ballc()[0]
+
+    @property
+    def radius(self) -> float:
+        return self._ballc()[1]
+
+    def _essential(self):
+        if self._ess is None:
+            full = self.full_polytope
+            full._ball = self._ballc()
+            idx, pts, rad = full.facets(self._cx.tol)
+            poly = full.essential(self._cx.tol)
+            self._ess = (poly, self._bits[idx], pts, rad)
+        return self._ess
+
+    @property
+    def polytope(self) -> HPolytope:
+        return self._essential()[0]
+
+    @property
+    def facet_bits(self) -> np.ndarray:
+        return self._essential()[1]
+
+    @property
+    def facet_points(self) -> np.ndarray:
+        return self._essential()[2]
+
+    @property
+    def facet_radii(self) -> np.ndarray:
+        return self._essential()[3]
+
+    @property
+    def state_input_box(self):
+        return self.polytope.bounding_box()
+
+
+class CellComplex:
+    """Cells of `network` over the box D = [lower, upper] (z-space), optionally refined by regions.
+
+    regions : list of (H, h) pairs in STATE coordinates (H has n_state columns), or objects with
+        `as_polytope() -> (H, h)` (na_envs.task Box/Polytope).  Each finite row is one extra bit;
+        rows with h = +inf are dropped (no bit).
+    tol : Chebyshev radius at or below which a set counts as empty (also the facet threshold).
+    """
+
+    def __init__(self, network: ReLUNetwork, lower, upper, regions=None, tol: float = 1e-7,
+                 n_witness: int | None = None, seed: int = 0):
+        if not isinstance(network, ReLUNetwork):
+            raise ValueError(f"network must be a ReLUNetwork, got {type(network).__name__}")
+        self.network = network
+        d = network.dim
+        lower = np.asarray(lower, dtype=float).reshape(-1)
+        upper = np.asarray(upper, dtype=float).reshape(-1)
+        if lower.size != d or upper.size != d:
+            raise ValueError(f"domain bounds must have length d={d}, got lower {lower.size}, upper {upper.size}")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+            raise ValueError(f"domain bounds must be finite, got lower={lower}, upper={upper}")
+        if np.any(upper - lower <= 2 * tol):
+            raise ValueError(f"empty or inverted domain: lower={lower}, upper={upper}")
+        if not (tol > 0 and np.isfinite(tol)):
+            raise ValueError(f"tol must be positive, got {tol!r}")
+        self.lower, self.upper, self.tol = lower, upper, float(tol)
+        self.n_state, self.n_input, self.dim = network.n_state, network.n_input, d
+        self.n_neurons = network.n_neurons
+        self.seed = int(seed)
+        self.n_witness = n_witness
+        # region faces -> rows s(z) = R z + r0 (bit 1 iff >= 0)
+        self.regions = []
+        R, r0, self.region_bits = [], [], []
+        k = self.n_neurons
+        for i, reg in enumerate(regions or []):
+            H, h = reg.as_polytope() if hasattr(reg, "as_polytope") else reg
+            H = np.atleast_2d(np.asarray(H, dtype=float))
+            h = np.asarray(h, dtype=float).reshape(-1)
+            if H.shape[1] != self.n_state or H.shape[0] != h.size:
+                raise ValueError(f"region {i}: H of shape {H.shape} and h of shape {h.shape} must be (k, n_state={self.n_state}) and (k,)")
+            if np.any(np.isnan(H)) or np.any(np.isnan(h)) or np.any(h == -np.inf):
+                raise ValueError(f"region {i}: H/h contain NaN or h = -inf: h={h}")
+            fin = np.isfinite(h)
+            H, h = H[fin], h[fin]
+            self.regions.append((H, h))
+            R.append(np.hstack([H, np.zeros((H.shape[0], self.n_input))]))
+            r0.append(-h)
+            self.region_bits.append(np.arange(k, k + H.shape[0]))
+            k += H.shape[0]
+        self._R = np.vstack(R) if R else np.zeros((0, d))
+        self._r0 = np.concatenate(r0) if r0 else np.zeros(0)
+        self.n_bits = k
+        self._cache: dict[str, Cell | None] = {}
+        self.stats = {"lps": 0, "seconds": 0.0, "cells_built": 0, "cache_hits": 0, "empty": 0}
+        wall_A = np.vstack([np.eye(d), -np.eye(d)])
+        self._walls = (wall_A, np.r_[upper, -lower])
+
+    # ------------------------------------------------------------------ bits and hyperplanes
+    def bit_hyperplanes(self, pattern) -> tuple[np.ndarray, np.ndarray]:
+        """(S, s0): bit k of a point z of this pattern's cell is [S_k z + s0_k >= 0]."""
+        G, g = self.network.preactivation_affine(pattern)
+        return np.vstack([G, self._R]), np.r_[g, self._r0]
+
+    def bits_at(self, z) -> np.ndarray:
+        """Pattern (neurons then region faces) of point(s) z."""
+        z = np.asarray(z, dtype=float)
+        nb = self.network.pattern(z)
+        rb = (np.atleast_2d(z) @ self._R.T + self._r0) >= 0
+        if z.ndim == 1:
+            return np.r_[nb, rb[0]]
+        return np.hstack([nb, rb])
+
+    def _check_pattern(self, pattern) -> np.ndarray:
+        p = np.asarray(pattern)
+        if p.ndim != 1 or p.shape[0] != self.n_bits:
+            raise ValueError(f"pattern must have length n_bits={self.n_bits}, got shape {p.shape}")
+        if p.dtype != bool:
+            if not np.all((p == 0) | (p == 1)):
+                raise ValueError(f"pattern must be 0/1, got values {np.unique(p)}")
+            p = p.astype(bool)
+        return p
+
+    def cell_polytope(self, pattern) -> tuple[HPolytope, np.ndarray]:
+        """All rows of the cell of `pattern` (walls first, then bits), normalised and deduplicated,
+        with the bit each row comes from (-1: domain wall)."""
+        p = self._check_pattern(pattern)
+        S, s0 = self.bit_hyperplanes(p)
+        sign = np.where(p, -1.0, 1.0)
+        A = np.vstack([self._walls[0], sign[:, None] * S])
+        b = np.r_[self._walls[1], -sign * s0]
+        bits = np.r_[np.full(2 * self.dim, -1), np.arange(self.n_bits)]
+        An, bn, src, infeasible = normalise_rows(A, b)
+        return HPolytope(An, bn, normalised=True, infeasible=infeasible), bits[src]
+
+    # ------------------------------------------------------------------ lazy queries
+    def cell(self, pattern) -> Cell | None:
+        """The cell of `pattern`, or None if empty (Chebyshev radius <= tol).  Cached."""
+        p = self._check_pattern(pattern)
+        key = pattern_key(p)
+        if key in self._cache:
+            self.stats["cache_hits"] += 1
+            return self._cache[key]
+        t0, l0 = time.perf_counter(), lp.COUNTER["lps"]
+        poly, bits = self.cell_polytope(p)
+        centre, radius = poly.chebyshev_ball()
+        cell = None
+        if radius > self.tol:
+            cell = Cell(self, p.copy(), centre, poly, bits, (centre, radius))
+            self.stats["cells_built"] += 1
+        else:
+            self.stats["empty"] += 1
+        self._cache[key] = cell
+        self.stats["lps"] += lp.COUNTER["lps"] - l0
+        self.stats["seconds"] += time.perf_counter() - t0
+        return cell
+
+    def in_domain(self, z, tol: float = 1e-9) -> bool:
+        z = np.asarray(z, dtype=float)
+        return bool(np.all(z >= self.lower - tol) and np.all(z <= self.upper + tol))
+
+    def cell_at(self, z) -> Cell:
+        """The cell holding z = [x, u]; raises ValueError outside D.  On a boundary between cells
+        (a lower-dimensional pattern) the cell of a nearby point is returned."""
+        z = np.asarray(z, dtype=float).reshape(-1)
+        if z.size != self.dim:
+            raise ValueError(f"z must have length d={self.dim}, got {z.size}")
+        if not self.in_domain(z):
+            raise ValueError(f"z={z} lies outside the domain [{self.lower}, {self.upper}]")
+        c = self.cell(self.bits_at(z))
+        if c is not None:
+            return c
+        rng = np.random.default_rng(0)
+        scale = 1e-6 * (self.upper - self.lower)
+        for _ in range(100):
+            zz = np.clip(z + scale * rng.uniform(-1, 1, self.dim), self.lower, self.upper)
+            c = self.cell(self.bits_at(zz))
+            if c is not None:
+                return c
+            scale *= 2
+        raise RuntimeError(f"no full-dimensional cell found near z={z}")
+
+    def cell_of(self, x, u) -> Cell:
+        return self.cell_at(np.r_[np.asarray(x, float).reshape(-1), np.asarray(u, float).reshape(-1)])
+
+    def neighbours(self, pattern) -> list[Cell]:
+        """Def. 11: cells sharing an (n-1)-dimensional facet; one per essential bit facet, found by
+        flipping that bit (and, if that set is empty, by stepping across the facet)."""
+        cell = pattern if isinstance(pattern, Cell) else self.cell(pattern)
+        if cell is None:
+            return []
+        out, seen = [], set()
+        for row, bit in enumerate(cell.facet_bits):
+            if bit < 0:
+                continue
+            q = cell.pattern.copy()
+            q[bit] = ~q[bit]
+            nb = self.cell(q)
+            if nb is None:   # degenerate: several bits share this facet; step across it
+                a = cell.polytope.A[row]
+                step = min(1e-6 * float(np.max(self.upper - self.lower)), 0.5 * cell.facet_radii[row])
+                z = cell.facet_points[row] + step * a
+                if not self.in_domain(z):
+                    continue
+                nb = self.cell(self.bits_at(z))
+            if nb is not None and nb.key not in seen and nb.key != cell.key:
+                seen.add(nb.key)
+                out.append(nb)
+        return out
+
+    def flood(self, start=None, progress: bool = False, max_cells: int | None = None) -> list[Cell]:
+        """All cells reachable from `start` (a point z, a pattern or None = centre of D) through
+        neighbours (the lazy flood)."""
+        if start is None:
+            first = self.cell_at(0.5 * (self.lower + self.upper))
+        elif isinstance(start, Cell):
+            first = start
+        else:
+            s = np.asarray(start)
+            first = self.cell(s) if s.dtype == bool else self.cell_at(s)
+        seen = {first.key: first}
+        queue = deque([first])
+        bar = _bar(progress, "flood")
+        while queue:
+            c = queue.popleft()
+            for nb in self.neighbours(c):
+                if nb.key not in seen:
+                    seen[nb.key] = nb
+                    queue.append(nb)
+                    if bar is not None:
+                        bar.update(1)
+            if max_cells is not None and len(seen) >= max_cells:
+                break
+        if bar is not None:
+            bar.close()
+        return list(seen.values())
+
+    # ------------------------------------------------------------------ eager BSP (Fig. 6)
+    def enumerate(self, progress: bool = False) -> list[Cell]:
+        """All cells by the BSP of Fig. 6: bits in order (layer by layer; a deep layer's hyperplane
+        uses the node's prefix), breadth-first over all nodes at once.
+
+        Each node carries a point set containing all vertices of its polytope (walls and the bits
+        that cut it so far), each point with the set of constraints active at it.  Splitting by
+        bit k is decided exactly from the values at the points (max <= 2 tol or min >= -2 tol: the
+        far side is a slab thinner than 2 tol, so its Chebyshev radius is <= tol); the new vertices
+        lie on the edges crossing the hyperplane, i.e. on pairs of points on opposite sides that
+        share >= d - 1 active constraints (double description).  No LP is needed except at the end
+        for leaves whose vertex centroid does not prove a ball of radius > tol.
+        """
+        t0, l0 = time.perf_counter(), lp.COUNTER["lps"]
+        d, tol, net = self.dim, self.tol, self.network
+        eps = 1e-9 * (1.0 + float(np.max(np.abs(np.r_[self.lower, self.upper]))))
+        n_c = 2 * d + self.n_bits                         # constraints: walls, then bits
+        n_w = (n_c + 63) // 64
+        # root: the 2^d corners of D with their active walls
+        corners = np.array(np.meshgrid(*[[0, 1]] * d, indexing="ij")).reshape(d, -1).T.astype(bool)
+        V = np.where(corners, self.upper, self.lower)
+        act = np.zeros((V.shape[0], n_c), dtype=bool)
+        act[:, :d] = corners
+        act[:, d: 2 * d] = ~corners
+        M = _pack(act, n_w)
+        vid = np.zeros(V.shape[0], dtype=np.int64)
+        node_bits = np.zeros((1, 0), dtype=bool)
+        layer_end = np.cumsum(net.layer_sizes)
+        deep = len(net.layer_sizes) > 1
+        S_glob, s_glob = self.bit_hyperplanes(np.zeros(self.n_bits, dtype=bool))  # exact for layer 1 and regions
+        S_node = None                                       # deep layers: (n_nodes, n_bits, d), (n_nodes, n_bits)
+        bar = _bar(progress, "BSP bits", total=self.n_bits)
+        for k in range(self.n_bits):
+            n_nodes = node_bits.shape[0]
+            layer = int(np.searchsorted(layer_end, k, side="right")) if k < self.n_neurons else -1
+            if deep and layer >= 1:
+                if k == layer_end[layer - 1]:               # first neuron of a new layer: per-node rows
+                    pad = np.zeros(self.n_bits, dtype=bool)
+                    Sl, sl = [], []
+                    for bits in node_bits:
+                        pad[:k] = bits
+                        Sb, sb = self.bit_hyperplanes(pad)
+                        Sl.append(Sb); sl.append(sb)
+                    S_node = (np.array(Sl), np.array(sl))
+                a, beta = S_node[0][:, k], S_node[1][:, k]
+                v = np.einsum("ij,ij->i", V, a[vid]) + beta[vid]
+                nrm = np.linalg.norm(a, axis=1)
+            else:
+                a1, b1 = S_glob[k], s_glob[k]
+                v = V @ a1 + b1
+                nrm = np.full(n_nodes, np.linalg.norm(a1))
+            const = nrm <= 1e-12
+            v = v / np.where(const, 1.0, nrm)[vid]
+            starts = np.flatnonzero(np.r_[True, vid[1:] != vid[:-1]])
+            vmax = np.maximum.reduceat(v, starts)
+            vmin = np.minimum.reduceat(v, starts)
+            has1, has0 = vmax > 2 * tol, vmin < -2 * tol
+            if np.any(const):                               # dead neuron of a deep layer: sign of beta
+                ci = np.flatnonzero(const)
+                has1[ci] = beta[ci] >= 0
+                has0[ci] = ~has1[ci]
+            split = has0 & has1
+            on = np.abs(v) <= eps
+            if np.any(on):                                  # points on the hyperplane: bit k active there
+                _set_bit(M, on, 2 * d + k)
+            # children ids: (node, side) in node order
+            child = np.full((n_nodes, 2), -1, dtype=np.int64)
+            has = np.c_[has0, has1]
+            cl = np.argwhere(has)
+            child[cl[:, 0], cl[:, 1]] = np.arange(cl.shape[0])
+            sp_pt = split[vid]
+            # points of unsplit nodes go to their only child; of split nodes to the side(s) they are on
+            keep_one = ~sp_pt
+            side_one = np.where(has1[vid], 1, 0)
+            parts_V, parts_M, parts_id = [V[keep_one]], [M[keep_one]], [child[vid[keep_one], side_one[keep_one]]]
+            if np.any(split):
+                sv, svid, sM = v[sp_pt], vid[sp_pt], M[sp_pt]
+                sV = V[sp_pt]
+                up, dn = sv >= -eps, sv <= eps
+                parts_V += [sV[up], sV[dn]]
+                parts_M += [sM[up], sM[dn]]
+                parts_id += [child[svid[up], 1], child[svid[dn], 0]]
+                # new vertices on edges: pairs (p: v > eps, q: v < -eps) of the same node
+                pi = np.flatnonzero(sv > eps)
+                qi = np.flatnonzero(sv < -eps)
+                pp, qq = _pairs_by_group(svid[pi], svid[qi])
+                pp, qq = pi[pp], qi[qq]
+                common = np.bitwise_count(sM[pp] & sM[qq]).sum(axis=1)
+                adj = common >= d - 1
+                pp, qq = pp[adj], qq[adj]
+                if pp.size:
+                    t = sv[pp] / (sv[pp] - sv[qq])
+                    Vn = sV[pp] + t[:, None] * (sV[qq] - sV[pp])
+                    nid = svid[pp]
+                    # exact active sets of the new points: walls and bits <= k on which they lie
+                    actn = np.zeros((Vn.shape[0], n_c), dtype=bool)
+                    actn[:, :d] = np.abs(Vn - self.upper) <= eps
+                    actn[:, d: 2 * d] = np.abs(Vn - self.lower) <= eps
+                    if deep and layer >= 1:
+                        Sg, sg = S_node[0][nid, : k + 1], S_node[1][nid, : k + 1]
+                        val = np.einsum("ijk,ik->ij", Sg, Vn) + sg
+                        nr = np.linalg.norm(Sg, axis=2)
+                    else:
+                        val = Vn @ S_glob[: k + 1].T + s_glob[: k + 1]
+                        nr = np.linalg.norm(S_glob[: k + 1], axis=1)
+                    actn[:, 2 * d: 2 * d + k + 1] = np.abs(val) <= eps * np.maximum(nr, 1e-300)
+                    actn[:, 2 * d + k] = True
+                    Mn = _pack(actn, n_w)
+                    parts_V += [Vn, Vn]
+                    parts_M += [Mn, Mn]
+                    parts_id += [child[nid, 1], child[nid, 0]]
+            V = np.concatenate(parts_V)
+            M = np.concatenate(parts_M)
+            vid = np.concatenate(parts_id)
+            order = np.argsort(vid, kind="stable")
+            V, M, vid = V[order], M[order], vid[order]
+            nb = np.empty((cl.shape[0], k + 1), dtype=bool)
+            nb[:, :k] = node_bits[cl[:, 0]]
+            nb[:, k] = cl[:, 1].astype(bool)
+            node_bits = nb
+            if S_node is not None and deep and layer >= 1:
+                S_node = (S_node[0][cl[:, 0]], S_node[1][cl[:, 0]])
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(nodes=n_nodes, points=V.shape[0])
+        if bar is not None:
+            bar.close()
+        # leaves: the vertex centroid proves non-emptiness when its slack exceeds tol; else one LP
+        starts = np.flatnonzero(np.r_[True, vid[1:] != vid[:-1]])
+        counts = np.diff(np.r_[starts, vid.size])
+        cen = np.add.reduceat(V, starts, axis=0) / counts[:, None]
+        slack = np.minimum(cen - self.lower, self.upper - cen).min(axis=1)
+        if deep:
+            for i, bits in enumerate(node_bits):
+                S, s0 = self.bit_hyperplanes(bits)
+                nr = np.linalg.norm(S, axis=1)
+                ok = nr > 1e-12
+                val = np.where(bits, 1.0, -1.0) * (S @ cen[i] + s0)
+                slack[i] = min(slack[i], np.min(val[ok] / nr[ok]) if np.any(ok) else np.inf)
+        else:
+            nr = np.linalg.norm(S_glob, axis=1)
+            val = np.where(node_bits, 1.0, -1.0) * (cen @ S_glob.T + s_glob) / np.maximum(nr, 1e-300)
+            slack = np.minimum(slack, val.min(axis=1) if self.n_bits else np.inf)
+        cells = []
+        for i, bits in enumerate(node_bits):
+            key = pattern_key(bits)
+            if key in self._cache:
+                c = self._cache[key]
+                if c is not None:
+                    cells.append(c)
+                continue
+            if slack[i] > tol:
+                c = Cell(self, bits, cen[i])
+            else:
+                poly, rowbits = self.cell_polytope(bits)
+                centre, radius = poly.chebyshev_ball()
+                c = Cell(self, bits, centre, poly, rowbits, (centre, radius)) if radius > tol else None
+            self._cache[key] = c
+            if c is not None:
+                self.stats["cells_built"] += 1
+                cells.append(c)
+            else:
+                self.stats["empty"] += 1
+        self.stats["lps"] += lp.COUNTER["lps"] - l0
+        self.stats["seconds"] += time.perf_counter() - t0
+        return cells
+
+    # ------------------------------------------------------------------ labels
+    def cell_inside_region(self, cell: Cell, r: int) -> bool:
+        """True iff `cell` lies inside region r (all of region r's bits are 0; refined complexes)."""
+        if not 0 <= r < len(self.region_bits):
+            raise ValueError(f"region index r={r} out of range (0..{len(self.region_bits) - 1})")
+        return not bool(np.any(cell.pattern[self.region_bits[r]]))
+
+    def cell_meets(self, cell: Cell, region_H, region_h) -> bool:
+        """True iff the cell's state footprint meets {x : H x <= h} in a full-dimensional set."""
+        H = np.atleast_2d(np.asarray(region_H, dtype=float))
+        if H.shape[1] != self.n_state:
+            raise ValueError(f"region H must have n_state={self.n_state} columns, got shape {H.shape}")
+        Hz = np.hstack([H, np.zeros((H.shape[0], self.n_input))])
+        h = np.asarray(region_h, dtype=float).reshape(-1)
+        if np.all(cell.polytope.contains(cell.centre[None, :])) and np.all(Hz @ cell.centre <= h - self.tol):
+            return True
+        return not cell.polytope.intersect(Hz, h).is_empty(self.tol)
+
+    def cells_meeting(self, region_H, region_h, cells=None) -> list[Cell]:
+        """Cells (default: all, by :meth:`enumerate`) whose state footprint meets the region (for
+        unrefined complexes; in a refined one use :meth:`cell_inside_region`)."""
+        cells = self.enumerate() if cells is None else cells
+        return [c for c in cells if self.cell_meets(c, region_H, region_h)]
+
+    # ------------------------------------------------------------------ save / load
+    def save(self, path) -> None:
+        """npz: the network, domain, regions and every cached non-empty pattern (JSON metadata)."""
+        path = Path(path)
+        keys = [k for k, c in self._cache.items() if c is not None]
+        pats = np.array([key_pattern(k) for k in keys]).reshape(len(keys), self.n_bits)
+        pts = np.array([self._cache[k].interior_point for k in keys]).reshape(len(keys), self.dim)
+        net = self.network
+        arrays = {f"W{i}": w for i, w in enumerate(net.weights)}
+        arrays.update({f"b{i}": b for i, b in enumerate(net.biases)})
+        arrays.update(E=net.output_map[0], F=net.output_map[1], lower=self.lower, upper=self.upper,
+                      patterns=pats, interior_points=pts)
+        for i, (H, h) in enumerate(self.regions):
+            arrays[f"region{i}_H"], arrays[f"region{i}_h"] = H, h
+        meta = dict(n_state=net.n_state, n_input=net.n_input, target=net.target, dt=net.dt,
+                    n_layers=len(net.weights), n_regions=len(self.regions), tol=self.tol,
+                    seed=self.seed, n_bits=self.n_bits)
+        arrays["meta"] = np.array(json.dumps(meta))
+        np.savez(path, **arrays)
+
+    @classmethod
+    def load(cls, path) -> "CellComplex":
+        with np.load(Path(path), allow_pickle=False) as f:
+            meta = json.loads(str(f["meta"]))
+            k = meta["n_layers"]
+            net = ReLUNetwork([f[f"W{i}"] for i in range(k)], [f[f"b{i}"] for i in range(k)],
+                              meta["n_state"], meta["n_input"], meta["target"], (f["E"], f["F"]), meta["dt"])
+            regions = [(f[f"region{i}_H"], f[f"region{i}_h"]) for i in range(meta["n_regions"])]
+            cx = cls(net, f["lower"], f["upper"], regions=regions, tol=meta["tol"], seed=meta["seed"])
+            for p, z in zip(f["patterns"], f["interior_points"]):
+                cx._cache[pattern_key(p)] = Cell(cx, p.astype(bool), z)
+        return cx
+
+    def cells(self) -> list[Cell]:
+        """The non-empty cells built so far (cache)."""
+        return [c for c in self._cache.values() if c is not None]
+
+
+def _pack(act: np.ndarray, n_w: int) -> np.ndarray:
+    """Boolean active-constraint matrix (N, n_c) -> (N, n_w) uint64 bitmasks."""
+    packed = np.packbits(act, axis=1, bitorder="little")
+    out = np.zeros((act.shape[0], 8 * n_w), dtype=np.uint8)
+    out[:, : packed.shape[1]] = packed
+    return out.view(np.uint64)
+
+
+def _set_bit(M: np.ndarray, rows: np.ndarray, bit: int) -> None:
+    M[rows, bit // 64] |= np.uint64(1) << np.uint64(bit % 64)
+
+
+def _pairs_by_group(gp: np.ndarray, gq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All index pairs (i, j) with gp[i] == gq[j]; gp and gq sorted ascending."""
+    if gp.size == 0 or gq.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    groups = np.union1d(gp, gq)
+    p_start = np.searchsorted(gp, groups); p_cnt = np.searchsorted(gp, groups, side="right") - p_start
+    q_start = np.searchsorted(gq, groups); q_cnt = np.searchsorted(gq, groups, side="right") - q_start
+    n_pair = p_cnt * q_cnt
+    total = int(n_pair.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    g = np.repeat(np.arange(groups.size), n_pair)
+    off = np.arange(total) - np.repeat(np.cumsum(n_pair) - n_pair, n_pair)
+    qc = q_cnt[g]
+    return p_start[g] + off // qc, q_start[g] + off % qc
+
+
+def _add_row(rows, a, beta, side):
+    """Chebyshev-form rows of a node plus the half-space of `side` (0: a z + beta <= 0, 1: >= 0);
+    the last row (r <= r_max) stays last."""
+    Ac, bc = rows
+    m, k = Ac.shape
+    A2 = np.empty((m + 1, k))
+    b2 = np.empty(m + 1)
+    A2[: m - 1] = Ac[:-1]
+    b2[: m - 1] = bc[:-1]
+    if side == 0:
+        A2[m - 1, :-1] = a
+        b2[m - 1] = -beta
+    else:
+        A2[m - 1, :-1] = -a
+        b2[m - 1] = beta
+    A2[m - 1, -1] = 1.0
+    A2[m] = Ac[-1]
+    b2[m] = bc[-1]
+    return A2, b2
+
+
+def _bar(progress: bool, desc: str, total=None):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, leave=False)

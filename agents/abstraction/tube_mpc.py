@@ -1,0 +1,617 @@
+"""Tube-MPC over a mode sequence: the transition problem (33)-(34), generalised across cells.
+
+A *mode* is any object with an affine map ``A (n x n), B (n x m), c (n,)`` (x+ = A x + B u + c)
+and a joint polytope H [x; u] <= h given as ``mode.polytope.A / mode.polytope.b`` (an HPolytope,
+e.g. a partition ``Cell``) or ``mode.H / mode.h``.  Modes are compared by ``mode.key`` if present,
+else by identity.
+
+Nominal prediction over sigma_0 .. sigma_{N-1}:  x_bar_{i+1} = A_i x_bar_i + B_i u_bar_i + c_i, with
+(x_bar_i, u_bar_i) in the tightened polytope of sigma_i, x_bar_i in the tightened domain box and
+u_bar_i in the tightened input box.  Real pair = (x_bar_i + e_i, u_bar_i - K_i e_i) (sign
+convention of ``minimax``), error dynamics e+ = (A_i - B_i K_i) e + w, w in W = {|w_j| <= eps_j}.
+
+Tube (error sets E_i, zonotopes with centre 0):
+* ``tube="stagewise"`` (Chisci et al. 2001): E_0 given (default {0}), E_{i+1} = A_K,i E_i + W, so a
+  row (h_x, h_u) of step i is tightened by h_{E_i}(h_x - K_i' h_u) = sum_{k<i} h_W(Phi' c) + ...;
+  valid for non-contractive A_K and per-mode gains.
+* ``tube="fixed"``: E_i = Z for all i, Z = (1 - a)^{-1} F_s the outer approximation of the minimal
+  RPI set (Rakovic et al. 2005) of a common A_K with rho(A_K) < 1 (A_K^s W within a W).
+The per-step cross-section is exposed as the half-widths of the interval hull of E_i
+(``MPCSolution.tube_halfwidth``) and the per-row support values (``tightening``).
+
+Cost (33): sum_i ||x_bar_i - x_r||_Q^2 + ||u_bar_i - u_r||_R^2 + ||x_bar_N - x_r||_P^2, plus
+``soft_weight`` (s + s^2) for the slack s >= 0 of a softened terminal constraint.
+
+Terminal set (optional): a state polytope G x <= g (e.g. the target box) or a joint polytope of the
+next cell (exists u_N with (x_bar_N, u_N) in it, tightened with that cell's gain).
+
+Horizon scheme (``solve_transition``, the paper's one-cell form, all steps in the current cell):
+the terminal step is the *shortest* horizon Nt <= N whose terminal constraint is met exactly; each
+QP softens the terminal constraint by an exact penalty, so a QP is either infeasible (the state
+must leave the cell before Nt: shorten), met with slack > 0 (the next cell is out of reach in Nt
+steps: lengthen), or met exactly.  The search starts from a hint (previous horizon - 1).  When no
+Nt <= N meets the terminal set, the best relaxed solution (largest feasible Nt) is returned with
+status "relaxed": the terminal constraint is then only a cost, so the controller still progresses.
+
+Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): roll the current input
+sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
+are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
+terminal soft), repeat until the modes agree; then solve once with every step constrained to its
+mode's tightened polytope.  If that fails, shorter prefixes of the sequence are tried
+(status "short_horizon"), else "infeasible" (the controller then falls back).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .qp import solve_qp
+
+__all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
+           "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
+
+
+# ---------------------------------------------------------------- adapters
+def joint_polytope(mode):
+    """(H, h) of a mode's joint polytope H [x; u] <= h (HPolytope ``polytope.A/b`` or ``H/h``)."""
+    poly = getattr(mode, "polytope", None)
+    if poly is not None and hasattr(poly, "A"):
+        return np.asarray(poly.A, dtype=float), np.asarray(poly.b, dtype=float).ravel()
+    if hasattr(mode, "H"):
+        return np.asarray(mode.H, dtype=float), np.asarray(mode.h, dtype=float).ravel()
+    raise ValueError(f"mode {mode!r} has neither polytope.A/b nor H/h")
+
+
+def affine_map(mode):
+    """(A, B, c) of a mode: x+ = A x + B u + c (eq. 14/25)."""
+    return (np.asarray(mode.A, dtype=float), np.asarray(mode.B, dtype=float),
+            np.asarray(mode.c, dtype=float).ravel())
+
+
+def mode_key(mode):
+    k = getattr(mode, "key", None)
+    return k if k is not None else id(mode)
+
+
+@dataclass
+class Terminal:
+    """Terminal constraint: ``joint=False``: H x_N <= h;  ``joint=True``: H [x_N; u_N] <= h for some
+    u_N (the next cell).  ``gain``: error gain used for tightening a joint terminal (default: the
+    last step's).  ``key``: cache key."""
+
+    H: np.ndarray
+    h: np.ndarray
+    joint: bool = False
+    gain: np.ndarray | None = None
+    key: object = None
+
+
+def terminal_from_mode(mode, gain=None) -> Terminal:
+    H, h = joint_polytope(mode)
+    return Terminal(H, h, True, gain, ("mode", mode_key(mode)))
+
+
+def terminal_box(low, high) -> Terminal:
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    n = low.size
+    H = np.vstack([np.eye(n), -np.eye(n)])
+    h = np.concatenate([high, -low])
+    keep = np.isfinite(h)
+    return Terminal(H[keep], h[keep], False, None, ("box", low.tobytes(), high.tobytes()))
+
+
+# ---------------------------------------------------------------- zonotopes / mRPI
+def reduce_zonotope(G: np.ndarray, max_generators: int) -> np.ndarray:
+    """Outer order reduction (Girard): keep the longest generators, box the rest."""
+    n, q = G.shape
+    if q <= max_generators:
+        return G
+    keep = max(max_generators - n, 0)
+    score = np.abs(G).sum(0) - np.abs(G).max(0)
+    order = np.argsort(-score)
+    box = np.abs(G[:, order[keep:]]).sum(1)
+    return np.hstack([G[:, order[:keep]], np.diag(box)])
+
+
+def mrpi_outer(A_K: np.ndarray, eps: np.ndarray, a_max: float = 0.02, s_max: int = 200):
+    """Outer approximation of the minimal RPI set of e+ = A_K e + w, |w_j| <= eps_j (Rakovic 2005).
+
+    Returns (generators, a, s): Z = (1 - a)^{-1} sum_{k<s} A_K^k W as a zonotope; None if no s <= s_max
+    achieves A_K^s W within a W with a <= a_max (then use the stage-wise tube).
+    """
+    n = A_K.shape[0]
+    eps = np.asarray(eps, float)
+    W = np.diag(eps)
+    gens, M = [W], np.eye(n)
+    for s in range(1, s_max + 1):
+        M = A_K @ M
+        img = np.abs(M) @ eps
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(eps > 0, img / np.where(eps > 0, eps, 1.0),
+                             np.where(img > 1e-15, np.inf, 0.0))
+        a = float(ratio.max()) if n else 0.0
+        if a <= a_max:
+            G = np.hstack(gens) / (1.0 - a)
+            return G, a, s
+        gens.append(M @ W)
+    return None
+
+
+# ---------------------------------------------------------------- solution
+@dataclass
+class MPCSolution:
+    status: str                     # optimal | short_horizon | relaxed | infeasible | error
+    x_bar: np.ndarray | None        # (Nt+1, n)
+    u_bar: np.ndarray | None        # (Nt, m)
+    modes: list
+    horizon: int
+    cost: float = np.inf
+    u_terminal: np.ndarray | None = None
+    terminal_slack: float = 0.0
+    terminal_reached: bool = False
+    tube_halfwidth: np.ndarray | None = None     # (Nt+1, n) interval hull of E_i
+    tightening: np.ndarray | None = None         # support value per constraint row
+    row_step: np.ndarray | None = None           # step index of each constraint row
+    qp_iterations: int = 0
+    qp_solves: int = 0
+    mode_iterations: int = 0
+    qp_status: str = ""
+    solve_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("optimal", "short_horizon", "relaxed")
+
+
+def _mat(M, shape, name):
+    M = np.asarray(M, dtype=float)
+    if M.ndim == 0 and shape[0] == shape[1]:
+        M = M * np.eye(shape[0])
+    elif M.ndim == 1 and M.size == shape[0] == shape[1]:
+        M = np.diag(M)
+    if M.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"{name} contains NaN or inf")
+    if not np.allclose(M, M.T):
+        raise ValueError(f"{name} must be symmetric")
+    if np.linalg.eigvalsh(M).min() < -1e-12:
+        raise ValueError(f"{name} must be positive semi-definite")
+    return M
+
+
+def _vec(v, n, name, allow_inf=False):
+    v = np.asarray(v, dtype=float).ravel()
+    if v.size == 1 and n > 1:
+        v = np.full(n, float(v[0]))
+    if v.size != n:
+        raise ValueError(f"{name} must have {n} entries, got {v.size}")
+    if np.any(np.isnan(v)) or (not allow_inf and not np.all(np.isfinite(v))):
+        raise ValueError(f"{name} contains NaN" + ("" if allow_inf else " or inf"))
+    return v
+
+
+class TubeMPC:
+    """Tube-MPC for the nominal system over a mode sequence (eqs. 33-34).
+
+    Q, R, P: stage/terminal weights (P default Q).  horizon: N.  x_low/x_high: domain box X;
+    u_low/u_high: input box U.  w_bound: eps (per-dim disturbance bound, W = {|w| <= eps}).
+    gain: K (m x n, u~ = -K x~) or a callable mode -> K.  tube: "stagewise" | "fixed" | "auto"
+    ("fixed" needs a constant gain with rho(A - B K) < 1 for every mode; "auto" picks it when
+    possible).  solver: "daqp" | "osqp".  soft_weight: exact-penalty weight of terminal slack.
+    """
+
+    def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
+                 P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
+                 max_cache=256):
+        x_low = np.asarray(x_low, dtype=float).ravel()
+        n = x_low.size
+        u_low = np.asarray(u_low, dtype=float).ravel()
+        m = u_low.size
+        self.n, self.m = n, m
+        self.Q = _mat(Q, (n, n), "Q")
+        self.R = _mat(R, (m, m), "R")
+        if np.linalg.eigvalsh(self.R).min() <= 0:
+            raise ValueError("R must be positive definite")
+        self.P = self.Q.copy() if P is None else _mat(P, (n, n), "P")
+        if int(horizon) != horizon or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        self.N = int(horizon)
+        self.x_low = _vec(x_low, n, "x_low", True)
+        self.x_high = _vec(x_high, n, "x_high", True)
+        self.u_low = _vec(u_low, m, "u_low", True)
+        self.u_high = _vec(u_high, m, "u_high", True)
+        if np.any(self.x_low > self.x_high) or np.any(self.u_low > self.u_high):
+            raise ValueError("box lower bounds must not exceed upper bounds")
+        self.eps = _vec(w_bound, n, "w_bound")
+        if np.any(self.eps < 0):
+            raise ValueError(f"w_bound must be non-negative, got {self.eps}")
+        if callable(gain):
+            self._gain_fn, self._K = gain, None
+        else:
+            K = np.asarray(gain, dtype=float).reshape(m, n) if np.size(gain) == m * n else None
+            if K is None or not np.all(np.isfinite(K)):
+                raise ValueError(f"gain must be an {m}x{n} matrix or a callable")
+            self._gain_fn, self._K = None, K
+        if tube not in ("stagewise", "fixed", "auto"):
+            raise ValueError(f"tube must be 'stagewise', 'fixed' or 'auto', got {tube!r}")
+        if solver not in ("daqp", "osqp"):
+            raise ValueError(f"solver must be 'daqp' or 'osqp', got {solver!r}")
+        self.tube, self.solver = tube, solver
+        self.soft_weight = float(soft_weight)
+        self.terminal_tol = float(terminal_tol)
+        self._cache: dict = {}
+        self._max_cache = max_cache
+        self._Z: dict = {}
+
+    # ------------------------------------------------------------ gains / tube
+    def gain(self, mode) -> np.ndarray:
+        return self._K if self._gain_fn is None else np.asarray(self._gain_fn(mode), float)
+
+    def fixed_tube(self, mode):
+        """mRPI outer approximation for the constant gain on ``mode`` (None if unavailable)."""
+        if self._K is None:
+            return None
+        k = mode_key(mode)
+        if k not in self._Z:
+            A, B, _ = affine_map(mode)
+            AK = A - B @ self._K
+            self._Z[k] = mrpi_outer(AK, self.eps) if np.max(np.abs(np.linalg.eigvals(AK))) < 1 else None
+        return self._Z[k]
+
+    def _use_fixed(self, modes):
+        if self.tube == "stagewise":
+            return None
+        Zs = [self.fixed_tube(md) for md in modes]
+        if any(z is None for z in Zs):
+            if self.tube == "fixed":
+                raise ValueError("tube='fixed' needs a constant gain with rho(A - B K) < 1 in every mode")
+            return None
+        # one zonotope valid for all modes: take the one with the largest interval hull per mode
+        # only if all modes share it (same A_K); otherwise fall back to stage-wise
+        G0 = Zs[0][0]
+        if all(z[0].shape == G0.shape and np.allclose(z[0], G0) for z in Zs):
+            return G0
+        if self.tube == "fixed":
+            raise ValueError("tube='fixed' needs the same closed loop A - B K in every mode")
+        return None
+
+    # ------------------------------------------------------------ condensed QP
+    def _build(self, modes, terminal, cell_constraints, soft, x_ref, u_ref, Zfix):
+        n, m = self.n, self.m
+        Nt = len(modes)
+        maps = [affine_map(md) for md in modes]
+        Ks = [self.gain(md) for md in modes]
+        joint_T = terminal is not None and terminal.joint
+        nu = Nt * m + (m if joint_T else 0)
+        nv = nu + (1 if (soft and terminal is not None) else 0)
+        # prediction x_i = S_i x0 + T_i v + d_i
+        S = np.zeros((Nt + 1, n, n)); T = np.zeros((Nt + 1, n, nv)); d = np.zeros((Nt + 1, n))
+        S[0] = np.eye(n)
+        # error propagation Phi_i (applied to E_0) and W-part generators
+        Phi = np.zeros((Nt + 1, n, n)); Phi[0] = np.eye(n)
+        Wg = [np.zeros((n, 0))]
+        W = np.diag(self.eps)
+        for i, (A, B, c) in enumerate(maps):
+            if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
+                raise ValueError(f"mode {i} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
+                                 f"({n},{n}), ({n},{m}), ({n},)")
+            S[i + 1] = A @ S[i]
+            T[i + 1] = A @ T[i]
+            T[i + 1][:, i * m:(i + 1) * m] += B
+            d[i + 1] = A @ d[i] + c
+            AK = A - B @ Ks[i]
+            Phi[i + 1] = AK @ Phi[i]
+            Wg.append(np.hstack([AK @ Wg[i], W]))
+        # cost
+        Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
+        for i in range(1, Nt + 1):
+            Wt = self.P if i == Nt else self.Q
+            TW = T[i].T @ Wt
+            Hc += TW @ T[i]
+            Fx += TW @ S[i]
+            fc += TW @ (d[i] - x_ref)
+        for i in range(Nt + (1 if joint_T else 0)):
+            sl = slice(i * m, (i + 1) * m)
+            Hc[sl, sl] += self.R
+            fc[sl] -= self.R @ u_ref
+        if nv > nu:
+            Hc[nu, nu] += self.soft_weight
+            fc[nu] += 0.5 * self.soft_weight
+        Hc, Fx, fc = 2 * Hc, 2 * Fx, 2 * fc
+        # constraints: rows (Gx_row, Gu_row) per step with tightening directions C (rows x n)
+        G_rows, g_rows, Gx_rows, C_rows, step_rows = [], [], [], [], []
+        lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
+        lb_dirs = []  # (var index, K row, step) for input bounds
+        I = np.eye(n)
+        for i in range(Nt + 1):
+            last = i == Nt
+            if last and terminal is None and True:
+                pass
+            blocks = []
+            K = Ks[min(i, Nt - 1)]
+            if not last:
+                if cell_constraints:
+                    H, h = joint_polytope(modes[i])
+                    if H.shape[1] != n + m:
+                        raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
+                    blocks.append((H[:, :n], H[:, n:], h, False))
+            if i > 0:
+                fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
+                blocks.append((np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
+                               np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False))
+            if last and terminal is not None:
+                Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
+                if terminal.joint:
+                    if Ht.shape[1] != n + m:
+                        raise ValueError("joint terminal polytope needs n + m columns")
+                    K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
+                    blocks.append((Ht[:, :n], Ht[:, n:], ht, True))
+                else:
+                    if Ht.shape[1] != n:
+                        raise ValueError("state terminal polytope needs n columns")
+                    blocks.append((Ht, np.zeros((Ht.shape[0], m)), ht, True))
+            for Hx, Hu, h, is_term in blocks:
+                if Hx.shape[0] == 0:
+                    continue
+                G = Hx @ T[i]
+                if Hu.any():
+                    j = i if not last else Nt
+                    G[:, j * m:(j + 1) * m] += Hu
+                if is_term and nv > nu:
+                    G[:, nu] -= 1.0
+                G_rows.append(G)
+                g_rows.append(h - Hx @ d[i])
+                Gx_rows.append(Hx @ S[i])
+                C_rows.append(Hx - Hu @ K)
+                step_rows.append(np.full(Hx.shape[0], i))
+            if i < Nt or joint_T:
+                lb_dirs.append((i, K))
+        Gm = np.vstack(G_rows) if G_rows else np.zeros((0, nv))
+        gm = np.concatenate(g_rows) if g_rows else np.zeros(0)
+        Gx = np.vstack(Gx_rows) if Gx_rows else np.zeros((0, n))
+        C = np.vstack(C_rows) if C_rows else np.zeros((0, n))
+        rstep = np.concatenate(step_rows) if step_rows else np.zeros(0, int)
+        # tightening of the general rows for E_0 = {0}, and per-row maps for E_0 != {0}
+        Wg_all = Wg
+        if Zfix is not None:
+            t0 = np.abs(C @ Zfix).sum(1)
+            M0 = None
+        else:
+            t0 = np.array([np.abs(C[r] @ Wg_all[rstep[r]]).sum() for r in range(C.shape[0])])
+            M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
+        # input bounds: u_i in U tightened by h_E(K_j row)
+        Krows = []
+        for i, K in lb_dirs:
+            Krows.append((i, K))
+        if Zfix is not None:
+            box0 = np.tile(np.abs(Zfix).sum(1), (Nt + 1, 1))
+        else:
+            box0 = np.array([np.abs(Wg_all[i]).sum(1) for i in range(Nt + 1)])
+        if nv > nu:
+            lb[nu] = 0.0
+        KPhi = np.zeros((nu, n))
+        for i, K in Krows:
+            j = min(i, Nt)
+            sl = slice(j * m, (j + 1) * m)
+            if Zfix is not None:
+                ti = np.abs(K @ Zfix).sum(1)
+            else:
+                ti = np.abs(K @ Wg_all[i]).sum(1)
+                KPhi[sl] = K @ Phi[i]
+            lb[sl] = self.u_low + ti
+            ub[sl] = self.u_high - ti
+        return dict(lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, G=Gm, g=gm,
+                    Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
+                    lb=lb, ub=ub, fixed=Zfix is not None, Zfix=Zfix, joint_T=joint_T, Ks=Ks)
+
+    def _problem(self, modes, terminal, cell_constraints, soft, x_ref, u_ref):
+        key = (tuple(mode_key(md) for md in modes),
+               None if terminal is None else (terminal.key if terminal.key is not None else id(terminal)),
+               bool(cell_constraints), bool(soft), x_ref.tobytes(), u_ref.tobytes())
+        prob = self._cache.get(key)
+        if prob is None:
+            Zfix = self._use_fixed(modes)
+            prob = self._build(modes, terminal, cell_constraints, soft, x_ref, u_ref, Zfix)
+            if len(self._cache) >= self._max_cache:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = prob
+        return prob
+
+    def _refs(self, x_ref, u_ref):
+        x_ref = np.zeros(self.n) if x_ref is None else _vec(x_ref, self.n, "x_ref")
+        u_ref = np.zeros(self.m) if u_ref is None else _vec(u_ref, self.m, "u_ref")
+        return x_ref, u_ref
+
+    def solve(self, x0, modes: Sequence, terminal: Terminal | None = None, x_ref=None, u_ref=None,
+              error_set: np.ndarray | None = None, cell_constraints: bool = True,
+              terminal_soft: bool = False, warm: np.ndarray | None = None) -> MPCSolution:
+        """One QP: predicted step i uses modes[i] (horizon = len(modes)).
+
+        error_set: generators (n x q) of E_0 (zonotope, centre 0) for the stage-wise tube; ignored
+        by the fixed tube.  Returns an MPCSolution whose status is "optimal" (terminal met),
+        "relaxed" (soft terminal with slack > terminal_tol) or a failure status.
+        """
+        t_start = time.perf_counter()
+        x0 = _vec(x0, self.n, "x0")
+        x_ref, u_ref = self._refs(x_ref, u_ref)
+        modes = list(modes)
+        if not modes:
+            raise ValueError("modes must hold at least one mode")
+        prob = self._problem(modes, terminal, cell_constraints, terminal_soft, x_ref, u_ref)
+        Nt, nv, nu, m = prob["Nt"], prob["nv"], prob["nu"], self.m
+        t = prob["t0"]
+        box = prob["box0"]
+        if error_set is not None and not prob["fixed"]:
+            G0 = np.asarray(error_set, float).reshape(self.n, -1)
+            if G0.shape[1]:
+                t = t + np.abs(prob["M0"] @ G0).sum(1)
+                box = box + np.abs(np.einsum("ijk,kq->ijq", prob["Phi"], G0)).sum(2)
+        lb, ub = prob["lb0"], prob["ub0"]
+        if error_set is not None and not prob["fixed"] and np.size(error_set):
+            ti = np.abs(prob["KPhi"] @ np.asarray(error_set, float).reshape(self.n, -1)).sum(1)
+            lb, ub = lb.copy(), ub.copy()
+            lb[:prob["nu"]] += ti
+            ub[:prob["nu"]] -= ti
+        f = prob["Fx"] @ x0 + prob["fc"]
+        b = prob["g"] - t - prob["Gx"] @ x0
+        res = solve_qp(prob["H"], f, prob["G"], b, lb, ub, solver=self.solver, x0=warm)
+        sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, Nt,
+                          tube_halfwidth=box, tightening=t, row_step=prob["rstep"],
+                          qp_iterations=res.iterations, qp_solves=1, qp_status=res.status)
+        if res.ok:
+            v = res.x
+            xs = np.einsum("ijk,k->ij", prob["S"], x0) + np.einsum("ijk,k->ij", prob["T"], v) + prob["d"]
+            sol.x_bar = xs
+            sol.u_bar = v[:Nt * m].reshape(Nt, m)
+            sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
+            sol.terminal_slack = float(v[nu]) if nv > nu else 0.0
+            sol.terminal_reached = terminal is not None and sol.terminal_slack <= self.terminal_tol
+            sol.cost = float(res.objective + x0 @ self._const(prob, x0, x_ref, u_ref))
+            if nv > nu and sol.terminal_slack > self.terminal_tol:
+                sol.status = "relaxed"
+            sol.info["v"] = v
+        sol.solve_time = time.perf_counter() - t_start
+        return sol
+
+    def _const(self, prob, x0, x_ref, u_ref):
+        # constant terms of the cost are irrelevant for the argmin; report the QP objective
+        return np.zeros(self.n)
+
+    # ------------------------------------------------------------ paper form with horizon search
+    def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
+                         error_set=None, horizon_hint: int | None = None) -> MPCSolution:
+        """Paper's one-cell transition: every step in ``mode``, terminal in ``terminal``.
+
+        Shortest horizon Nt <= N meeting the terminal constraint exactly (see module docstring);
+        "relaxed" if none does.
+        """
+        t_start = time.perf_counter()
+        N = self.N
+        h = N if horizon_hint is None else int(min(max(horizon_hint, 1), N))
+        results: dict[int, MPCSolution] = {}
+
+        def run(k):
+            if k not in results:
+                results[k] = self.solve(x0, [mode] * k, terminal, x_ref, u_ref, error_set,
+                                        cell_constraints=True, terminal_soft=True)
+            return results[k]
+
+        best = None
+        s = run(h)
+        if s.status == "optimal":
+            best = s
+            k = h - 1
+            while k >= 1:
+                s2 = run(k)
+                if s2.status != "optimal":
+                    break
+                best = s2
+                k -= 1
+        elif s.status == "relaxed":
+            k = h + 1
+            last_ok = s
+            while k <= N:
+                s2 = run(k)
+                if s2.status == "optimal":
+                    best = s2
+                    break
+                if not s2.ok:
+                    break
+                last_ok = s2
+                k += 1
+            if best is None:
+                best = last_ok
+        else:  # infeasible at h: the state must leave sooner
+            k = h - 1
+            while k >= 1:
+                s2 = run(k)
+                if s2.ok:
+                    best = s2
+                    break
+                k -= 1
+            if best is not None and best.status == "relaxed":
+                pass
+        if best is None:
+            best = s
+        else:
+            best = MPCSolution(**{**best.__dict__})
+            if best.status == "optimal" and best.horizon < N:
+                best.info["shortened"] = True
+        best.qp_solves = len(results)
+        best.qp_iterations = sum(r.qp_iterations for r in results.values())
+        best.solve_time = time.perf_counter() - t_start
+        return best
+
+    # ------------------------------------------------------------ mode-sequence iteration
+    def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
+                      fallback_mode=None):
+        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode."""
+        x = np.asarray(x0, float)
+        modes, xs = [], [x]
+        prev = fallback_mode
+        for u in np.asarray(u_seq, float):
+            z = np.concatenate([x, u])
+            md = locate(z)
+            if md is None or (allowed is not None and not allowed(md)):
+                md = prev
+            if md is None:
+                return None, None
+            A, B, c = affine_map(md)
+            x = A @ x + B @ u + c
+            modes.append(md)
+            xs.append(x)
+            prev = md
+        return modes, np.array(xs)
+
+    def solve_sequence(self, x0, locate: Callable, allowed: Callable | None = None,
+                       terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
+                       u_init=None, max_iter: int = 5, horizon: int | None = None,
+                       current_mode=None) -> MPCSolution:
+        """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
+        previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
+        gives no allowed mode."""
+        t_start = time.perf_counter()
+        N = self.N if horizon is None else int(horizon)
+        x0 = _vec(x0, self.n, "x0")
+        x_ref, u_ref = self._refs(x_ref, u_ref)
+        U = np.tile(u_ref, (N, 1)) if u_init is None else np.array(u_init, float).reshape(-1, self.m)
+        if U.shape[0] < N:
+            U = np.vstack([U, np.tile(U[-1] if len(U) else u_ref, (N - U.shape[0], 1))])
+        U = np.clip(U[:N], self.u_low, self.u_high)
+        qp_solves, qp_it = 0, 0
+        modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
+        if modes is None:
+            return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
+                               solve_time=time.perf_counter() - t_start)
+        it = 0
+        for it in range(1, max_iter + 1):
+            s = self.solve(x0, modes, terminal, x_ref, u_ref, error_set, cell_constraints=False,
+                           terminal_soft=terminal is not None)
+            qp_solves += 1; qp_it += s.qp_iterations
+            if not s.ok:
+                break
+            new_modes, _ = self.rollout_modes(x0, s.u_bar, locate, allowed, current_mode)
+            same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
+            modes = new_modes
+            if same:
+                break
+        final = None
+        for k in [N] + [k for k in (N // 2, N // 4, 2, 1) if 0 < k < N]:
+            final = self.solve(x0, modes[:k], terminal, x_ref, u_ref, error_set,
+                               cell_constraints=True, terminal_soft=terminal is not None)
+            qp_solves += 1; qp_it += final.qp_iterations
+            if final.ok:
+                if k < N and final.status == "optimal":
+                    final.status = "short_horizon"
+                elif k < N:
+                    final.info["short"] = True
+                break
+        final.mode_iterations = it
+        final.qp_solves, final.qp_iterations = qp_solves, qp_it
+        final.solve_time = time.perf_counter() - t_start
+        return final

@@ -1,0 +1,61 @@
+"""The benchmark suite of section 6: which environment, which task kind, and the paper's figures.
+
+Plain data shared by ``evaluate.py`` and the RL baselines, so that every agent runs on the same
+environments, control periods and seeds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """One benchmark: an environment id with its kwargs, and how an episode is judged."""
+
+    name: str
+    env_id: str
+    env_kwargs: dict = field(default_factory=dict)
+    success_kind: str = "reach"              # see agents.evaluation
+    paper_table: dict = field(default_factory=dict)
+    description: str = ""
+
+
+# The paper's Tables 1-3 (section 6), copied as printed. Table 1's mean errors exceed some of
+# its maxima (0.192 m > 0.171 m for dx): we reproduce the numbers as printed and say so.
+PAPER_TABLE_1 = {  # vehicle: real minus nominal, max / variance / mean
+    "dx": {"max": 0.171, "var": 0.049, "mean": 0.192, "unit": "m"},
+    "dy": {"max": 0.132, "var": 0.061, "mean": 0.083, "unit": "m"},
+    "dtheta": {"max": 0.112, "var": 0.054, "mean": 0.072, "unit": "rad"},
+}
+PAPER_TABLE_2 = {  # leg: joint-angle errors in degrees
+    "q1": {"max": 7.34, "var": 0.043, "mean": 0.20, "unit": "deg"},
+    "q2": {"max": 5.75, "var": 0.021, "mean": 0.15, "unit": "deg"},
+}
+PAPER_TABLE_3 = {  # pendulum: tube size / disturbance level -> angular error statistics
+    "0.01": {"tube": "small", "mean": 0.35, "var": 0.04, "max": 0.82},
+    "0.05": {"tube": "medium", "mean": 1.07, "var": 0.26, "max": 2.45},
+    "0.1": {"tube": "large", "mean": 2.84, "var": 0.88, "max": 5.33},
+}
+
+PENDULUM_LEVELS = (0.01, 0.05, 0.10)
+PENDULUM_DISTURBANCES = ("uniform", "bang_bang")
+
+BENCHMARKS = {
+    "vehicle": Benchmark(
+        "vehicle", "na_envs/Vehicle-v0", {}, "reach", PAPER_TABLE_1,
+        "kinematic vehicle (eq. 53) around an obstacle to a target box"),
+    "pendulum": Benchmark(
+        "pendulum", "na_envs/InvertedPendulum-v0", {}, "reach_and_hold", PAPER_TABLE_3,
+        "inverted pendulum (eq. 56 with friction) from 0 to 45 degrees under bounded disturbance"),
+    "leg": Benchmark(
+        "leg", "na_envs/Leg-v0", {}, "reach_and_hold", PAPER_TABLE_2,
+        "MuJoCo double-pendulum leg, end-effector to a target box"),
+}
+
+
+def get_benchmark(name: str) -> Benchmark:
+    """The benchmark called ``name``; a clear error for an unknown one."""
+    try:
+        return BENCHMARKS[name]
+    except KeyError:
+        raise ValueError(f"unknown benchmark {name!r}; choose from {sorted(BENCHMARKS)}") from None

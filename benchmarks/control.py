@@ -1,0 +1,111 @@
+"""Control benchmark: GARE solve times, hybrid-controller per-step latency, QP iterations.
+
+python benchmarks/control.py --json      (timings depend on the (shared) machine)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+from agents.abstraction.controller import HybridController
+from agents.abstraction.minimax import robust_gain, solve_gare
+from agents.abstraction.tube_mpc import TubeMPC, terminal_from_mode
+
+
+def vehicle_cell(theta=0.3, v=0.8, dt=0.05):
+    A = np.eye(3) + dt * np.array([[0, 0, -v * np.sin(theta)], [0, 0, v * np.cos(theta)], [0, 0, 0]])
+    B = dt * np.array([[np.cos(theta), 0], [np.sin(theta), 0], [0, v]])
+    c = dt * np.array([v * np.cos(theta), v * np.sin(theta), 0.0]) * 0.1
+    return A, B, c
+
+
+def joint_box(lo, hi):
+    d = len(lo)
+    return np.vstack([np.eye(d), -np.eye(d)]), np.concatenate([hi, -np.asarray(lo)])
+
+
+def bench_gare(reps):
+    A, B, _ = vehicle_cell()
+    Q, R = np.diag([1000.0, 1200.0, 1500.0]), 5 * np.eye(2)
+    out = {}
+    for method in ("policy_iteration", "direct"):
+        ts, its = [], []
+        for _ in range(reps):
+            t = time.perf_counter()
+            s = solve_gare(A, B, Q, R, 10.0, 0.025, method=method)
+            ts.append(time.perf_counter() - t)
+            its.append(s.iterations)
+        out[method] = {"median_ms": 1e3 * float(np.median(ts)), "iterations": int(np.median(its)),
+                       "residual": s.residual}
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        rg = robust_gain(A, B, Q, R, 0.025)
+        ts.append(time.perf_counter() - t)
+    out["robust_gain"] = {"median_ms": 1e3 * float(np.median(ts)), "source": rg.source,
+                          "gamma": rg.gamma, "rho": rg.rho}
+    return out
+
+
+def bench_controller(N, steps, solver, seed=0):
+    A, B, c = vehicle_cell()
+    H1, h1 = joint_box([-0.5, -0.5, -0.6, -1, -1], [0.0, 0.5, 0.6, 1, 1])
+    H2, h2 = joint_box([0.0, -0.5, -0.6, -1, -1], [0.5, 0.5, 0.6, 1, 1])
+    m1 = SimpleNamespace(A=A, B=B, c=c, H=H1, h=h1, key="cur")
+    m2 = SimpleNamespace(A=A, B=B, c=c, H=H2, h=h2, key="next")
+    K = robust_gain(A, B, np.diag([1000.0, 1200.0, 1500.0]), 5 * np.eye(2), 0.025).K
+    eps = np.full(3, 1e-3)
+    mpc = TubeMPC(np.diag([10.0, 10.0, 1.0]), 0.1 * np.eye(2), horizon=N, x_low=[-2.5, -2.5, -1.57],
+                  x_high=[2.5, 2.5, 1.57], u_low=[-1, -1], u_high=[1, 1], w_bound=eps, gain=K,
+                  solver=solver)
+    rng = np.random.default_rng(seed)
+    lat, its, qps, statuses, transitions = [], [], [], {}, 0
+    ctrl = HybridController(mpc)
+    x = None
+    while len(lat) < steps:
+        if x is None:
+            x = rng.uniform([-0.45, -0.3, -0.3], [-0.3, 0.3, 0.3])
+            ctrl.reset()
+            ctrl.set_transition(mode=m1, terminal=terminal_from_mode(m2), x_ref=[0.25, 0.0, 0.0])
+            k = 0
+        t = time.perf_counter()
+        u, info = ctrl.step(x)
+        lat.append(time.perf_counter() - t)
+        its.append(info.qp_iterations)
+        qps.append(info.solution.qp_solves if info.solution is not None else 0)
+        statuses[info.status] = statuses.get(info.status, 0) + 1
+        x = A @ x + B @ u + c + rng.uniform(-eps, eps)
+        k += 1
+        if info.terminal_reached or k > 4 * N:
+            transitions += info.terminal_reached
+            x = None
+    lat = np.array(lat) * 1e3
+    return {"horizon": N, "solver": solver, "steps": len(lat), "median_ms": float(np.median(lat)),
+            "p99_ms": float(np.percentile(lat, 99)), "mean_qp_iterations": float(np.mean(its)),
+            "mean_qps_per_step": float(np.mean(qps)), "statuses": statuses,
+            "transitions_completed": int(transitions)}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--steps", type=int, default=1000)
+    args = ap.parse_args()
+    res = {"gare": bench_gare(50), "controller": []}
+    for N in (10, 20, 40):
+        res["controller"].append(bench_controller(N, args.steps, "daqp"))
+    res["controller"].append(bench_controller(20, min(args.steps, 300), "osqp"))
+    res["note"] = "wall-clock on a shared 2-core machine; single run"
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        for k, v in res.items():
+            print(k, v)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,171 @@
+"""Planning benchmark: BCO (Alg. 1) vs the exact planner on the vehicle abstraction.
+
+    python benchmarks/planning.py --json
+
+Setup: ``na_envs/Vehicle-v0`` with its default layout (initial (-2, 0, 0), obstacle box
+x in [-0.6, 0.6], y in [-0.9, 0.9], target box x in [1.6, 2.2], y in [-0.3, 0.3]); 1500 sampled
+transitions (paper); a 5 -> 25 -> 3 ReLU net predicting the increment x+ - x, trained here in
+numpy (full-batch Adam on normalised data; the normalisation folded into the weights) so the
+script does not depend on the training module; the joint-domain complex refined by the target and
+obstacle faces; geometric edge cost (distance between cell centres in state coordinates
+(x, y, theta)) until the transition-QP cost exists. Each planner run gets a fresh complex and a
+fresh cost cache, so LPs and cost evaluations are its own.
+
+Runs: BCO as written and BCO guided by the distance-to-target heuristic, Dijkstra and A* (same
+heuristic, consistent for this cost), each with n_max = 1 and 2; for n_max = 2 the exact planner
+is run with both candidate enumerations (all flips, as BCO; facet walk, exact for one hidden layer).
+Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds and
+BCO's gap to the optimum of the same n_max.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from agents.abstraction.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from agents.abstraction.labels import label_cells
+from agents.abstraction.network import ReLUNetwork
+from agents.abstraction.partition import CellComplex
+from agents.abstraction.planner import bco_plan, shortest_path
+
+
+def train_delta_net(X, U, Xn, hidden=25, epochs=3000, lr=1e-2, seed=0):
+    """Full-batch Adam (cosine-decayed lr) on normalised (z, x+ - x); returns a ReLUNetwork."""
+    rng = np.random.default_rng(seed)
+    Z = np.hstack([X, U])
+    Y = Xn - X
+    zm, zs = Z.mean(0), Z.std(0)
+    ym, ys = Y.mean(0), Y.std(0)
+    Zn, Yn = (Z - zm) / zs, (Y - ym) / ys
+    d, n = Z.shape[1], Y.shape[1]
+    params = [rng.normal(size=(hidden, d)) / np.sqrt(d), np.zeros(hidden),
+              rng.normal(size=(n, hidden)) / np.sqrt(hidden), np.zeros(n)]
+    m = [np.zeros_like(p) for p in params]
+    v = [np.zeros_like(p) for p in params]
+    for t in range(1, epochs + 1):
+        W1, b1, W2, b2 = params
+        pre = Zn @ W1.T + b1
+        act = np.maximum(pre, 0.0)
+        err = act @ W2.T + b2 - Yn
+        gout = 2.0 * err / len(Zn)
+        gpre = (gout @ W2) * (pre > 0)
+        grads = [gpre.T @ Zn, gpre.sum(0), gout.T @ act, gout.sum(0)]
+        step = lr * 0.5 * (1 + math.cos(math.pi * t / epochs))
+        for i, g in enumerate(grads):
+            m[i] = 0.9 * m[i] + 0.1 * g
+            v[i] = 0.999 * v[i] + 0.001 * g * g
+            params[i] = params[i] - step * (m[i] / (1 - 0.9 ** t)) / (np.sqrt(v[i] / (1 - 0.999 ** t)) + 1e-8)
+    W1, b1, W2, b2 = params
+    # fold the normalisation: pre = W1 (z - zm)/zs + b1 ; y = ys * (W2 o + b2) + ym
+    W1f = W1 / zs
+    b1f = b1 - W1f @ zm
+    W2f = ys[:, None] * W2
+    b2f = ys * b2 + ym
+    return ReLUNetwork([W1f, W2f], [b1f, b2f], n_state=X.shape[1], n_input=U.shape[1], target="delta")
+
+
+def target_box(task):
+    t = task.target
+    if hasattr(t, "low") and hasattr(t, "high"):
+        return np.asarray(t.low, float), np.asarray(t.high, float)
+    return None
+
+
+def run(name, fn, make_complex, task, n_max, **kw):
+    cx = make_complex()
+    labels = label_cells(cx, task)
+    cost = CachedCost(GeometricCost(cx))
+    box = target_box(task)
+    heuristic = BoxDistanceHeuristic(cost.cost, *box) if (kw.pop("guided", False) and box) else None
+    if heuristic is not None:
+        kw["heuristic"] = heuristic
+    t0 = time.perf_counter()
+    plan = fn(cx, labels.initial, labels.is_target, labels.is_barrier, cost, n_max=n_max, **kw)
+    wall = time.perf_counter() - t0
+    return {"planner": name, "n_max": n_max, "status": plan.status,
+            "path_cost": plan.total_cost if math.isfinite(plan.total_cost) else None,
+            "cells_on_path": len(plan.keys), "expanded": plan.expanded,
+            "cost_evaluations": plan.cost_evaluations, "lps": plan.lps, "seconds": round(wall, 4),
+            "reason": plan.reason}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--samples", type=int, default=1500)
+    ap.add_argument("--hidden", type=int, default=25)
+    ap.add_argument("--epochs", type=int, default=3000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-steps", type=int, default=500, help="BCO step budget")
+    ap.add_argument("--skip-flips2", action="store_true", help="skip exact n_max=2 over all flips")
+    args = ap.parse_args(argv)
+
+    import gymnasium
+    import na_envs  # noqa: F401  (registers the envs)
+    from na_envs.data import sample_transitions
+
+    env = gymnasium.make("na_envs/Vehicle-v0")
+    task = env.unwrapped.task
+    t0 = time.perf_counter()
+    X, U, Xn = sample_transitions(env, args.samples, seed=args.seed)
+    net = train_delta_net(X, U, Xn, hidden=args.hidden, epochs=args.epochs, seed=args.seed)
+    train_s = time.perf_counter() - t0
+    rng = np.random.default_rng(args.seed + 1)
+    Zt = np.c_[rng.uniform(task.state_low, task.state_high, (2000, 3)),
+               rng.uniform(task.action_low, task.action_high, (2000, 2))]
+    from na_envs.vehicle import vehicle_step
+    truth = np.array([vehicle_step(z[:3], z[3:]) for z in Zt])
+    err = np.abs(net.forward(Zt) - truth).max(0)
+
+    lower = np.r_[task.state_low, task.action_low]
+    upper = np.r_[task.state_high, task.action_high]
+    regions = [task.target, *task.obstacles]
+    make_complex = lambda: CellComplex(net, lower, upper, regions=regions)
+    cx0 = make_complex()
+
+    runs = []
+    for n_max in (1, 2):
+        runs.append(run("bco", bco_plan, make_complex, task, n_max, max_steps=args.max_steps))
+        runs.append(run("bco+heuristic", bco_plan, make_complex, task, n_max, max_steps=args.max_steps,
+                        guided=True))
+        if n_max == 1:
+            runs.append(run("dijkstra", shortest_path, make_complex, task, 1))
+            runs.append(run("astar", shortest_path, make_complex, task, 1, guided=True))
+        else:
+            runs.append(run("astar[facets]", shortest_path, make_complex, task, 2, guided=True,
+                            candidates="facets"))
+            runs.append(run("dijkstra[facets]", shortest_path, make_complex, task, 2, candidates="facets"))
+            if not args.skip_flips2:
+                runs.append(run("astar[flips]", shortest_path, make_complex, task, 2, guided=True,
+                                candidates="flips"))
+    for n_max in (1, 2):
+        opt = min((r["path_cost"] for r in runs if r["n_max"] == n_max and r["planner"].startswith(("dijkstra", "astar"))
+                   and r["path_cost"] is not None), default=None)
+        for r in runs:
+            if r["n_max"] == n_max:
+                r["optimum"] = opt
+                r["gap"] = (None if opt is None or r["path_cost"] is None
+                            else round(r["path_cost"] / opt - 1.0, 4) if opt > 0 else 0.0)
+    out = {
+        "benchmark": "planning/vehicle", "cost": "geometric (centre distance, state coords)",
+        "samples": args.samples, "net": f"5->{args.hidden}->3 (delta)", "train_seconds": round(train_s, 2),
+        "model_max_abs_error": np.round(err, 4).tolist(), "n_bits": cx0.n_bits,
+        "initial_state": np.asarray(task.initial_state).tolist(), "runs": runs,
+    }
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        for r in runs:
+            print(f"{r['planner']:>16} n_max={r['n_max']} {r['status']:>16} cost={r['path_cost']} "
+                  f"gap={r['gap']} path={r['cells_on_path']} exp={r['expanded']} "
+                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

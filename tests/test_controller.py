@@ -1,0 +1,128 @@
+"""HybridController (eqs. 31, 52): tube containment, constraint satisfaction, cell transitions."""
+import numpy as np
+import pytest
+
+from agents.abstraction.controller import HybridController
+from agents.abstraction.minimax import robust_gain
+from agents.abstraction.tube_mpc import TubeMPC, terminal_box, terminal_from_mode
+from tests._control_fixtures import Mode, box, double_integrator
+
+EPS = np.array([0.004, 0.004])
+
+
+def make(c=(0.0, 0.0), tube="stagewise", N=6):
+    A, B, cc = double_integrator(c=c)
+    H, h = box([-1.0, -0.8, -1.0], [1.0, 0.8, 1.0])
+    H = np.vstack([H, [[1.0, 1.0, 0.0]]]); h = np.append(h, 1.2)   # a slanted facet
+    mode = Mode(A, B, cc, H, h, "m")
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=N, x_low=[-1.0, -0.8], x_high=[1.0, 0.8],
+                  u_low=[-1.0], u_high=[1.0], w_bound=EPS, gain=K, tube=tube)
+    return mode, mpc
+
+
+@pytest.mark.parametrize("affine,disturbance,tube", [(False, "uniform", "stagewise"),
+                                                     (True, "vertex", "fixed")])
+def test_tube_containment_and_no_violation(affine, disturbance, tube):
+    c = (0.001, -0.002) if affine else (0.0, 0.0)
+    mode, mpc = make(c, tube)
+    ctrl = HybridController(mpc)
+    x_ref = np.array([0.5, 0.0])
+    u_ref = -np.linalg.lstsq(mode.B, (mode.A - np.eye(2)) @ x_ref + mode.c, rcond=None)[0]
+    # hold input for x_ref exists only approximately for the affine drift: only used as reference
+    for seed in range(50):
+        rng = np.random.default_rng(seed)
+        x = rng.uniform([-0.6, -0.3], [0.0, 0.3])
+        ctrl.reset()
+        ctrl.set_transition(modes=[mode], x_ref=x_ref, u_ref=u_ref)
+        for k in range(200):
+            u, info = ctrl.step(x)
+            assert info.status in ("optimal", "relaxed"), info.status
+            assert not info.saturated
+            if k > 0:
+                assert not info.reinitialised
+            e = x - info.x_bar
+            assert np.all(np.abs(e) <= info.tube_halfwidth + 1e-9)      # inside the tube
+            z = np.concatenate([x, u])
+            assert mode.contains(z, tol=1e-9)                             # no constraint violated
+            if disturbance == "uniform":
+                w = rng.uniform(-EPS, EPS)
+            else:
+                w = EPS * rng.choice([-1.0, 1.0], size=2)
+            x = mode.A @ x + mode.B @ u + mode.c + w
+        assert ctrl.saturations == 0
+    assert np.linalg.norm(x - x_ref) < 0.1
+
+
+def test_leaves_cell_into_next_by_terminal_design():
+    A, B, c = double_integrator()
+    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
+    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    eps = np.array([0.002, 0.002])
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=20, x_low=[-1, -1], x_high=[1, 1],
+                  u_low=[-1], u_high=[1], w_bound=eps, gain=K)
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        ctrl = HybridController(mpc)
+        ctrl.set_transition(mode=m1, terminal=terminal_from_mode(m2), x_ref=[0.5, 0.0])
+        x = np.array([rng.uniform(-0.6, -0.3), 0.0])
+        done = False
+        for k in range(60):
+            u, info = ctrl.step(x)
+            assert info.status in ("optimal",), info.status
+            assert m1.contains(np.concatenate([x, u]), tol=1e-9)       # still in the current cell
+            sol = info.solution
+            x = A @ x + B @ u + c + rng.uniform(-eps, eps)
+            if info.terminal_reached:
+                # the real pair (x, u_N - K e) lies in the next cell
+                e = x - sol.x_bar[1]
+                u_next = sol.u_terminal - K @ e
+                assert m2.contains(np.concatenate([x, u_next]), tol=1e-9)
+                done = True
+                break
+        assert done
+
+
+def test_fallback_on_infeasible_never_raises():
+    mode, mpc = make()
+    ctrl = HybridController(mpc)
+    ctrl.set_transition(modes=[mode], terminal=terminal_box([0.4, -0.05], [0.6, 0.05]),
+                        x_ref=[0.5, 0.0])
+    u, info = ctrl.step(np.array([-0.5, 0.0]))
+    assert info.status in ("optimal", "relaxed")
+    # a state far outside the cell: QP infeasible -> shifted previous plan, then hold
+    u2, info2 = ctrl.step(np.array([5.0, 3.0]))
+    assert info2.status == "fallback_shifted" and np.all(np.abs(u2) <= 1.0)
+    assert np.allclose(info2.u_bar, info.solution.u_bar[1])
+    statuses = [ctrl.step(np.array([5.0, 3.0]))[1].status for _ in range(8)]
+    assert statuses[-1] == "fallback_hold"
+    assert ctrl.fallbacks == 9
+
+
+def test_saturation_is_counted():
+    mode, mpc = make()
+    K = 500 * np.ones((1, 2))  # a gain far stronger than the tube assumes
+    ctrl = HybridController(mpc, gain=K)
+    ctrl.set_transition(modes=[mode], x_ref=[0.5, 0.0])
+    ctrl.step(np.array([0.0, 0.0]))
+    u, info = ctrl.step(np.array([0.0 + 0.05, 0.0]))   # outside the tube -> reinit, e = 0
+    assert not info.saturated and info.reinitialised
+    ctrl2 = HybridController(mpc, gain=K)
+    ctrl2.set_transition(modes=[mode], x_ref=[0.5, 0.0])
+    ctrl2.step(np.array([0.0, 0.0]))
+    hw = ctrl2._error_box()
+    u, info = ctrl2.step(ctrl2.x_bar + 0.99 * hw)     # inside the tube, big K -> saturates
+    assert info.saturated and ctrl2.saturations == 1 and abs(u[0]) == 1.0
+
+
+def test_bad_input():
+    mode, mpc = make()
+    with pytest.raises(ValueError):
+        HybridController(mpc, gain=np.ones((2, 2)))
+    with pytest.raises(ValueError):
+        HybridController(mpc, reinit="sometimes")
+    ctrl = HybridController(mpc)
+    ctrl.set_transition(modes=[mode])
+    with pytest.raises(ValueError):
+        ctrl.step(np.array([np.nan, 0.0]))

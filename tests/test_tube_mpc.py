@@ -1,0 +1,179 @@
+"""Tube-MPC (eqs. 33-34) over mode sequences: QP cross-check, tube, PWA mode-sequence iteration."""
+import numpy as np
+import pytest
+
+from agents.abstraction.minimax import robust_gain
+from agents.abstraction.tube_mpc import (TubeMPC, joint_polytope, mrpi_outer, terminal_box,
+                                         terminal_from_mode)
+from tests._control_fixtures import Mode, box, double_integrator, pwa_cells
+
+
+def make_mpc(A, B, N=10, eps=0.002, tube="stagewise", solver="daqp", x_box=2.0):
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    return TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=N, x_low=[-x_box, -1.5],
+                   x_high=[x_box, 1.5], u_low=[-1.0], u_high=[1.0], w_bound=[eps, eps], gain=K,
+                   tube=tube, solver=solver)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_qp_matches_osqp_on_random_instances(seed):
+    rng = np.random.default_rng(seed)
+    A, B, c = double_integrator(c=rng.uniform(-0.02, 0.02, 2))
+    lo = rng.uniform(-1.5, -0.5, 3)
+    hi = rng.uniform(0.5, 1.5, 3)
+    H, h = box(lo, hi)
+    extra = rng.standard_normal((3, 3))
+    H = np.vstack([H, extra]); h = np.concatenate([h, np.abs(extra).sum(1) * 0.8])
+    mode = Mode(A, B, c, H, h, "m")
+    tube = ["stagewise", "fixed"][seed % 2]
+    x0 = rng.uniform(lo[:2] * 0.5, hi[:2] * 0.5)
+    term = terminal_box(rng.uniform(-0.3, 0, 2), rng.uniform(0, 0.3, 2)) if seed % 3 else None
+    sols = [make_mpc(A, B, N=8, tube=tube, solver=s).solve(x0, [mode] * 8, term, x_ref=[0.1, 0],
+                                                            terminal_soft=True) for s in ("daqp", "osqp")]
+    assert sols[0].status == sols[1].status
+    if sols[0].ok:
+        assert np.abs(sols[0].u_bar - sols[1].u_bar).max() < 1e-5
+        assert sols[0].cost == pytest.approx(sols[1].cost, rel=1e-6, abs=1e-8)
+
+
+def test_infeasible_is_reported_not_raised():
+    A, B, c = double_integrator()
+    H, h = box([-1, -1, -1], [1, 1, 1])
+    mode = Mode(A, B, c, H, h, "m")
+    far = terminal_box([5.0, 0.0], [6.0, 0.1])  # outside the domain
+    s = make_mpc(A, B).solve([0.0, 0.0], [mode] * 10, far)
+    assert s.status == "infeasible" and s.x_bar is None and not s.ok
+
+
+def test_mrpi_outer_is_robust_invariant():
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    AK = A - B @ K
+    eps = np.array([0.01, 0.02])
+    G, a, s = mrpi_outer(AK, eps)
+    assert 0 <= a < 1 and s >= 1
+    rng = np.random.default_rng(0)
+    for c in rng.standard_normal((200, 2)):
+        # h_{A_K Z + W}(c) <= h_Z(c)  for all directions  <=>  A_K Z + W within Z
+        lhs = np.abs(c @ AK @ G).sum() + np.abs(c) @ eps
+        assert lhs <= np.abs(c @ G).sum() + 1e-12
+
+
+def test_stagewise_tightening_is_support_of_error_set():
+    """Row tightening of step i equals sum_{k<i} h_W((A_K^k)' c) for a single mode."""
+    A, B, c = double_integrator()
+    H, h = box([-1, -1, -1], [1, 1, 1])
+    mode = Mode(A, B, c, H, h, "m")
+    mpc = make_mpc(A, B, N=6, eps=0.01)
+    s = mpc.solve([0.0, 0.0], [mode] * 6)
+    K = mpc.gain(mode)
+    AK = A - B @ K
+    Hx, Hu = H[:, :2], H[:, 2:]
+    Crow = Hx - Hu @ K
+    rows0 = np.where(s.row_step == 3)[0][:H.shape[0]]  # the cell rows come first at each step
+    expect = sum(np.abs(Crow @ np.linalg.matrix_power(AK, k)) @ mpc.eps for k in range(3))
+    assert np.allclose(s.tightening[rows0], expect)
+    hw = sum(np.abs(np.linalg.matrix_power(AK, k)) @ mpc.eps for k in range(3))
+    assert np.allclose(s.tube_halfwidth[3], hw)
+
+
+def test_shortest_horizon_terminal_in_next_cell():
+    A, B, c = double_integrator()
+    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
+    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
+    mpc = make_mpc(A, B, N=30, eps=0.001)
+    s = mpc.solve_transition([-0.3, 0.0], m1, terminal_from_mode(m2), x_ref=[0.5, 0])
+    assert s.status == "optimal" and s.terminal_reached and s.horizon < 30
+    zN = np.concatenate([s.x_bar[-1], s.u_terminal])
+    assert m2.contains(zN)
+    for i in range(s.horizon):
+        assert m1.contains(np.concatenate([s.x_bar[i], s.u_bar[i]]))
+    # one step shorter cannot meet the terminal constraint exactly
+    s2 = mpc.solve([-0.3, 0.0], [m1] * (s.horizon - 1), terminal_from_mode(m2), x_ref=[0.5, 0],
+                   terminal_soft=True)
+    assert s2.status != "optimal"
+    # next cell out of reach within N: relaxed, but progress towards it
+    far = make_mpc(A, B, N=3, eps=0.001, x_box=3.0)
+    r = far.solve_transition([-0.9, 0.0], m1, terminal_from_mode(m2), x_ref=[0.5, 0])
+    assert r.status == "relaxed" and r.x_bar[-1, 0] > -0.9
+
+
+def test_pwa_mode_sequence_reaches_goal_several_cells_away():
+    cells = pwa_cells()
+    lookup = {m.key: m for m in cells}
+
+    def locate(z):
+        for m in cells:
+            if m.contains(z, tol=1e-9):
+                return m
+        return None
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=25,
+                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
+                  gain=K)
+    x = np.array([-1.7, 0.0])
+    goal = np.array([1.5, 0.0])
+    term = terminal_box(goal - 0.05, goal + 0.05)
+    visited = set()
+    u_init = None
+    for step in range(120):
+        s = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, u_init=u_init)
+        assert s.ok, s.status
+        for i in range(s.horizon):
+            z = np.concatenate([s.x_bar[i], s.u_bar[i]])
+            assert s.modes[i].contains(z, tol=1e-7)
+            # the nominal map of each step is its own cell's map
+            Ai, Bi, ci = lookup[s.modes[i].key].A, lookup[s.modes[i].key].B, lookup[s.modes[i].key].c
+            assert np.allclose(s.x_bar[i + 1], Ai @ s.x_bar[i] + Bi @ s.u_bar[i] + ci)
+        visited.add(s.modes[0].key)
+        md = locate(np.concatenate([x, s.u_bar[0]]))
+        x = md.A @ x + md.B @ s.u_bar[0] + md.c
+        u_init = s.u_bar[1:]
+        if np.all(np.abs(x - goal) <= 0.05):
+            break
+    assert np.all(np.abs(x - goal) <= 0.05)
+    assert {"cell0", "cell1", "cell2", "cell3"} <= visited
+
+
+def test_barrier_cell_is_avoided():
+    cells = pwa_cells()
+    barrier = "cell2"
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.eye(2), np.eye(1), horizon=15, x_low=[-2, -1.5], x_high=[2, 1.5],
+                  u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4], gain=K)
+    s = mpc.solve_sequence([-0.5, 0.5], locate, allowed=lambda m: m.key != barrier, x_ref=[1.5, 0])
+    assert s.ok
+    assert all(m.key != barrier for m in s.modes)
+    assert np.all(s.x_bar[:, 0] <= 1.0 + 1e-7)   # the nominal never enters x1 > 0 via cell2
+
+
+def test_joint_polytope_adapter():
+    class Poly:
+        A = np.eye(3); b = np.ones(3)
+
+    class WithPoly:
+        polytope = Poly()
+
+    H, h = joint_polytope(WithPoly())
+    assert np.array_equal(H, np.eye(3)) and np.array_equal(h, np.ones(3))
+    with pytest.raises(ValueError):
+        joint_polytope(object())
+
+
+@pytest.mark.parametrize("bad", [dict(Q=-np.eye(2)), dict(R=np.zeros((1, 1))), dict(horizon=0),
+                                 dict(w_bound=[-1.0, 0.0]), dict(gain=np.ones((2, 2))),
+                                 dict(Q=np.full((2, 2), np.nan)), dict(tube="bogus"),
+                                 dict(u_low=[2.0])])
+def test_bad_input_raises(bad):
+    kw = dict(Q=np.eye(2), R=np.eye(1), horizon=5, x_low=[-1, -1], x_high=[1, 1], u_low=[-1],
+              u_high=[1], w_bound=[0.01, 0.01], gain=np.zeros((1, 2)))
+    kw.update(bad)
+    with pytest.raises(ValueError):
+        TubeMPC(**kw)
