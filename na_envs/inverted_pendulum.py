@@ -41,6 +41,7 @@ import numpy as np
 
 from .base import NAEnv, build_task
 from .canvas import BLACK, GREEN, RED, Canvas
+from .task import Box
 
 H = 0.001
 STATE_LOW = np.array([-np.pi / 2, -2.5])
@@ -127,7 +128,7 @@ class InvertedPendulumEnv(NAEnv):
             return None
         canvas = Canvas(200, 200, (-1.2, 1.2), (-1.2, 1.2), background=(250, 250, 250))
         target = self.task.target
-        if hasattr(target, "low"):
+        if isinstance(target, Box):
             for angle in (target.low[0], target.high[0]):
                 canvas.segment((0, 0), (1.1 * np.sin(angle), 1.1 * np.cos(angle)), 0.02, GREEN)
         theta = self._state[0]

@@ -17,7 +17,8 @@ id                 ``na_envs/Leg-v0`` (max_episode_steps 300 = 3 s at dt 10 ms)
 observation        [x_e, z_e, xdot_e, zdot_e] (m, m/s), float64; unbounded Box;
                    info["joint_state"] = [q1, q2, q1dot, q2dot]
 domain X           x_e in [-0.35, 0.35], z_e in [0.10, 0.38], xdot_e, zdot_e in [-3.5, 3.5]: it
-                   holds the paper's chirp experiment (|x_e| <= 0.31, z_e >= 0.20, |Ydot| <= 2.2)
+                   holds the paper's chirp experiment (seeds 0-2: |x_e| <= 0.30, z_e >= 0.19,
+                   |xdot_e| <= 2.2, |zdot_e| <= 1.1)
                    and the image of the joint sampling box below; leaving it is a violation.
                    Points with sqrt(x_e^2 + z_e^2) > 0.372 are in the box but unreachable.
 action             torques [tau1, tau2] in [-0.15, 0.15] x [-0.06, 0.06] N m (twice the chirp
@@ -43,8 +44,9 @@ lies on it), joint velocities by J^-1 (least squares at q2 = 0, where a radial v
 attainable and raises ValueError). ``reset(options={"joint_state": [q1, q2, q1dot, q2dot]})``
 sets the joint state exactly (its image must lie in X). :func:`na_envs.data.sample_transitions`
 draws joint states uniformly from ``JOINT_SAMPLING_BOX`` (q1, q2 in [-0.8, 0.8] rad,
-q1dot in [-4.5, 4.5], q2dot in [-9, 9] rad/s - both branches, like the real leg's motion and the
-chirp data), so the learned Cartesian map sees both branches near q2 = 0.
+q1dot in [-4.5, 4.5], q2dot in [-9, 9] rad/s - both branches, about the joint ranges of the
+chirp data: |q| <= 0.82, |q1dot| <= 4.2, |q2dot| <= 9.4), so the learned Cartesian map sees
+both branches near q2 = 0.
 
 Rendering (``render_mode="rgb_array"``, 240 x 320) is offscreen: ``MUJOCO_GL`` is set to "egl"
 (or "osmesa" when only OSMesa is found) if unset before mujoco is first imported.

@@ -5,7 +5,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import na_envs
+import na_envs  # noqa: F401  (registers the envs)
 from na_envs.data import chirp_experiment, moving_average, sample_transitions
 from na_envs.task import Box, Polytope, as_region
 
@@ -38,6 +38,17 @@ def test_env_checkers_pass(env_id):
         check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped)
     env.close()
+
+
+def test_make_with_module_prefix_in_a_fresh_process_imports_no_agents_nor_mujoco():
+    import subprocess
+    import sys
+
+    code = ("import sys, gymnasium; env = gymnasium.make('na_envs:na_envs/Vehicle-v0'); env.reset(seed=0); "
+            "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
+            "assert not [m for m in sys.modules if m.split('.')[0] == 'agents'], 'agents imported'; print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
 def test_registration_ids_module_prefix_and_time_limit():
@@ -375,7 +386,9 @@ def test_chirp_experiment_dataset():
         assert data[key].shape == (n, 2), key
     assert data["X"].shape == data["X_next"].shape == (n, 4)
     assert np.abs(data["tau"]).max(axis=0) == pytest.approx([0.075, 0.028], rel=0.01)
-    np.testing.assert_allclose(data["Y"], na_envs.leg.forward_kinematics(data["q"]), atol=1e-15)
+    from na_envs.leg import forward_kinematics
+
+    np.testing.assert_allclose(data["Y"], forward_kinematics(data["q"]), atol=1e-15)
     np.testing.assert_allclose(data["X"][1:], data["X_next"][:-1])
     # the semi-implicit Euler relation of the "acceleration" model holds for the velocities
     np.testing.assert_allclose(data["X_next"][:, 2:], data["X"][:, 2:] + data["dt"] * data["Yddot"], atol=1e-9)

@@ -35,7 +35,7 @@ from .polytope import HPolytope, normalise_rows
 
 def pattern_key(pattern) -> str:
     """Bit string of a pattern, as in the paper ("0100111001")."""
-    return np.asarray(pattern, dtype=bool).astype(np.uint8).tobytes().translate(bytes.maketrans(b"\x00\x01", b"01")).decode()
+    return (np.asarray(pattern, dtype=bool).view(np.uint8) + 48).tobytes().decode("ascii")
 
 
 def key_pattern(key: str) -> np.ndarray:
@@ -416,11 +416,8 @@ class CellComplex:
                 # new vertices on edges: pairs (p: v > eps, q: v < -eps) of the same node
                 pi = np.flatnonzero(sv > eps)
                 qi = np.flatnonzero(sv < -eps)
-                pp, qq = _pairs_by_group(svid[pi], svid[qi])
+                pp, qq = _edge_pairs(sM[pi], sM[qi], svid[pi], svid[qi], d)
                 pp, qq = pi[pp], qi[qq]
-                common = np.bitwise_count(sM[pp] & sM[qq]).sum(axis=1)
-                adj = common >= d - 1
-                pp, qq = pp[adj], qq[adj]
                 if pp.size:
                     t = sv[pp] / (sv[pp] - sv[qq])
                     Vn = sV[pp] + t[:, None] * (sV[qq] - sV[pp])
@@ -570,6 +567,64 @@ def _pack(act: np.ndarray, n_w: int) -> np.ndarray:
 
 def _set_bit(M: np.ndarray, rows: np.ndarray, bit: int) -> None:
     M[rows, bit // 64] |= np.uint64(1) << np.uint64(bit % 64)
+
+
+_MULT = None
+
+
+def _edge_pairs(Mp, Mq, gp, gq, d):
+    """Index pairs (i, j), gp[i] == gq[j], whose active sets share >= d - 1 constraints (the
+    combinatorial adjacency test of double description).  Points with exactly d active
+    constraints are joined through hashes of their (d - 1)-subsets (each an edge's constraint set);
+    the others (degenerate points) are tested against every point of their node."""
+    global _MULT
+    n_w = Mp.shape[1]
+    if _MULT is None or _MULT.size < n_w:
+        _MULT = (np.random.default_rng(12345).integers(1, 2**63, size=max(n_w, 8), dtype=np.uint64) | np.uint64(1))
+    mult = _MULT[:n_w]
+    cp, cq = np.bitwise_count(Mp).sum(axis=1), np.bitwise_count(Mq).sum(axis=1)
+    sp, sq = np.flatnonzero(cp == d), np.flatnonzero(cq == d)
+
+    def keys(M, idx):
+        bits = np.unpackbits(M[idx].view(np.uint8), axis=1, bitorder="little").astype(bool)
+        cols = np.nonzero(bits)[1].reshape(idx.size, d)
+        with np.errstate(over="ignore"):
+            H = (M[idx] * mult).sum(axis=1, dtype=np.uint64)
+            w, b = cols // 64, (cols % 64).astype(np.uint64)
+            Hs = H[:, None] - mult[w] * (np.uint64(1) << b)
+        return np.repeat(idx, d), Hs.ravel()
+
+    ip, hp = keys(Mp, sp)
+    iq, hq = keys(Mq, sq)
+    # join on (node, hash)
+    node = np.r_[gp[ip], gq[iq]]
+    h = np.r_[hp, hq]
+    who = np.r_[ip, iq]
+    side = np.r_[np.zeros(ip.size, bool), np.ones(iq.size, bool)]
+    order = np.lexsort((h, node))
+    node, h, who, side = node[order], h[order], who[order], side[order]
+    brk = np.r_[True, (node[1:] != node[:-1]) | (h[1:] != h[:-1])]
+    grp = np.cumsum(brk) - 1
+    a, b2 = _pairs_by_group(grp[~side], grp[side])
+    P = [who[~side][a]]
+    Q = [who[side][b2]]
+    # degenerate points: all pairs within their node
+    dp, dq = np.flatnonzero(cp != d), np.flatnonzero(cq != d)
+    if dp.size:
+        a, b2 = _pairs_by_group(gp[dp], gq)
+        P.append(dp[a]); Q.append(b2)
+    if dq.size:
+        sp_all = np.flatnonzero(cp == d)
+        a, b2 = _pairs_by_group(gp[sp_all], gq[dq])
+        P.append(sp_all[a]); Q.append(dq[b2])
+    P, Q = np.concatenate(P), np.concatenate(Q)
+    if P.size:
+        ok = np.bitwise_count(Mp[P] & Mq[Q]).sum(axis=1) >= d - 1
+        P, Q = P[ok], Q[ok]
+        if P.size > 1:   # a pair may be found twice (hash collisions of several subsets)
+            u = np.unique(np.c_[P, Q], axis=0)
+            P, Q = u[:, 0], u[:, 1]
+    return P, Q
 
 
 def _pairs_by_group(gp: np.ndarray, gq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,364 @@
+"""The neural-abstraction agent: learn a ReLU model, build cells, plan, drive cell to cell.
+
+Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
+
+1. **data** -- transitions (x, u, x+) from the env: uniform samples through ``reset(options)``
+   (``na_envs.data.sample_transitions``) or, for the leg, the paper's chirp experiment;
+2. **model** -- ``ReLUModel`` trained on the training split, exported to a numpy ``ReLUNetwork``;
+3. **error bound** -- per state dimension, the maximum one-step error on the held-out split,
+   times ``safety_factor`` (paper: 1.5), plus the task's declared disturbance bound: this is the
+   disturbance box W = {|w_j| <= eps_j} of the tube (eq. 25: omega = model error + disturbance);
+4. **cells** -- a lazy ``CellComplex`` over D = X x U, refined by the target and obstacle faces;
+5. **labels** -- initial / target / barrier cells;
+6. **plan** -- exact shortest path (or BCO, Alg. 1) from the initial to a target cell;
+7. **control** -- ``HybridController``: tube-MPC over a mode sequence (every predicted step uses
+   the affine map of its own cell and stays in it, tightened by the tube; barrier cells are never
+   used) plus the per-cell minimax error gain, u = u_bar - K_e (x - x_bar) (eqs. 31, 45).
+
+Tracking (``config.tracking``): "target" tracks the target region's centre with the model's
+holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells
+grouped by their obstacle-face bits: the plan says on which side of each obstacle to go) and the
+target centre once the plan's last region is reached. Leaving the plan re-plans from the cell the
+state is in.
+
+``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
+loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
+that cell (model validity), the nominal state, the tube cross-section, QP status and saturation.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from .config import AgentConfig
+from .controller import HybridController
+from .costs import CachedCost, GeometricCost
+from .labels import label_cells
+from .minimax import robust_gain
+from .network import ReLUNetwork
+from .partition import CellComplex
+from .planner import Plan, bco_plan, shortest_path
+from .tube_mpc import TubeMPC
+
+
+def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: int = 20):
+    """An input u in the box with NN(x_ref, u) ~ x_ref: the holding input of the reference.
+
+    Bounded least squares on the affine map of the cell holding (x_ref, u), repeated until the
+    cell no longer changes (eq. 14 gives the map). Returns (u, residual norm).
+    """
+    x_ref = np.asarray(x_ref, float)
+    u = (np.asarray(u_low, float) + np.asarray(u_high, float)) / 2
+    residual = np.inf
+    for _ in range(iterations):
+        z = np.concatenate([x_ref, u])
+        A, B, c = network.affine(network.pattern(z))
+        sol = lsq_linear(B, x_ref - A @ x_ref - c, bounds=(u_low, u_high))
+        u_new = sol.x
+        residual = float(np.linalg.norm(network.forward(np.concatenate([x_ref, u_new])) - x_ref))
+        if np.allclose(u_new, u, atol=1e-10):
+            break
+        u = u_new
+    return u_new, residual
+
+
+class AbstractionAgent:
+    """Neural-abstraction agent with the SB3 interface (``learn``/``predict``/``save``/``load``)."""
+
+    def __init__(self, env, config: AgentConfig | None = None):
+        self.env = env
+        self.task = env.unwrapped.task
+        self.config = config or AgentConfig()
+        self.report: dict = {}
+        self.network: ReLUNetwork | None = None
+        self._log: list = []
+        self._controller = None
+
+    # ------------------------------------------------------------------ offline
+    def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
+        """Run the offline pipeline (module docstring, steps 1-6) for ``seed``."""
+        from .model import ReLUModel  # the only torch module: imported where it is needed
+
+        cfg, task, timing = self.config, self.task, {}
+        t = time.perf_counter()
+        X, U, Xn = self._collect(seed, progress)
+        timing["data_s"] = time.perf_counter() - t
+        n_val = max(1, int(round(cfg.validation_fraction * len(X))))
+        perm = np.random.default_rng(seed).permutation(len(X))
+        val, tr = perm[:n_val], perm[n_val:]
+
+        t = time.perf_counter()
+        model = ReLUModel(task.n_state, task.n_action, hidden=cfg.hidden, target=cfg.target,
+                          dt=task.dt, preset=cfg.train_preset, seed=seed, **cfg.train_options)
+        model.fit(X[tr], U[tr], Xn[tr], X[val], U[val], Xn[val], progress=progress)
+        self.network = model.export()
+        self.loss_history = {k: list(v) for k, v in model.history.items()}
+        timing["train_s"] = time.perf_counter() - t
+
+        err = np.abs(Xn[val] - self.network.forward(np.hstack([X[val], U[val]])))
+        stats = {"max": err.max(0).tolist(), "q99": np.quantile(err, 0.99, axis=0).tolist(),
+                 "mean": err.mean(0).tolist()}
+        disturbance = np.zeros(task.n_state)
+        if getattr(task, "disturbance_bound", None) is not None:
+            disturbance = np.asarray(task.disturbance_bound, float)
+        if cfg.error_bound != "heldout_max":
+            raise ValueError(f"unknown error_bound {cfg.error_bound!r} (only 'heldout_max' is built in)")
+        self.epsilon = cfg.safety_factor * err.max(0) + disturbance
+        self.samples = int(len(X))
+
+        t = time.perf_counter()
+        self._build_abstraction()
+        timing["partition_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        self.plan = self._plan(self.labels.initial)
+        self.bco = None
+        if cfg.planner == "bco":
+            self.bco = bco_plan(self.complex, self.labels.initial, self.labels.is_target,
+                                self.labels.is_barrier, self.cost, n_max=cfg.n_max,
+                                max_steps=cfg.max_expansions)
+        timing["plan_s"] = time.perf_counter() - t
+        self._set_route(self.active_plan)
+        self.report = {
+            "samples": self.samples, "error_heldout": stats,
+            "epsilon": self.epsilon.tolist(), "epsilon_bound": f"{cfg.safety_factor} x heldout_max"
+            + (" + disturbance bound" if disturbance.any() else ""),
+            "disturbance_bound": disturbance.tolist(),
+            "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
+            "timing": timing, "plan": self._plan_summary(),
+        }
+        return self
+
+    def _collect(self, seed, progress):
+        from na_envs.data import chirp_experiment, sample_transitions
+
+        cfg = self.config
+        if cfg.data == "uniform":
+            return sample_transitions(self.env, cfg.samples, seed, progress=progress)
+        if cfg.data == "chirp":
+            duration = cfg.samples * self.task.dt
+            d = chirp_experiment(self.env, duration_s=duration, seed=seed)
+            return d["X"][: cfg.samples], d["U"][: cfg.samples], d["X_next"][: cfg.samples]
+        raise ValueError(f"unknown data source {cfg.data!r}; expected 'uniform' or 'chirp'")
+
+    def _build_abstraction(self):
+        """Cells, labels, references, gains and the controller for the trained network."""
+        cfg, task = self.config, self.task
+        n, m = task.n_state, task.n_action
+        regions = [task.target.as_polytope()] + [o.as_polytope() for o in task.obstacles]
+        lower = np.concatenate([task.state_low, task.action_low])
+        upper = np.concatenate([task.state_high, task.action_high])
+        self.complex = CellComplex(self.network, lower, upper,
+                                   regions=regions if cfg.refine_regions else None)
+        self.x_goal = self._target_centre()
+        self.u_ref, self.u_ref_residual = equilibrium_input(self.network, self.x_goal,
+                                                            task.action_low, task.action_high)
+        self.labels = label_cells(self.complex, task, initial_input=self.u_ref)
+        x_range = np.asarray(task.state_high, float) - np.asarray(task.state_low, float)
+        u_range = np.asarray(task.action_high, float) - np.asarray(task.action_low, float)
+        q = np.asarray(cfg.q_weights or np.ones(n), float)
+        r = np.asarray(cfg.r_weights or np.ones(m), float)
+        self.Q = np.diag(q / x_range ** 2)
+        self.R = np.diag(r / u_range ** 2) * 1e-2
+        Qg = np.diag(cfg.gain_q) if cfg.gain_q else self.Q
+        Rg = np.diag(cfg.gain_r) if cfg.gain_r else self.R
+        self._gains: dict = {}
+
+        def gain(mode):
+            key = mode.key[: self.network.n_neurons]      # the affine map depends on neuron bits only
+            g = self._gains.get(key)
+            if g is None:
+                g = robust_gain(mode.A, mode.B, Qg, Rg, cfg.alpha, cfg.gamma)
+                self._gains[key] = g
+            return g.K
+
+        self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,
+                           x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
+                           w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q)
+        self._controller = HybridController(self.mpc)
+        if cfg.edge_cost == "geometric":
+            dims = np.flatnonzero(q > 0.05 * q.max())
+            self.cost = CachedCost(GeometricCost(n, dims=dims))
+        elif cfg.edge_cost == "qp":
+            self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
+        else:
+            raise ValueError(f"unknown edge_cost {cfg.edge_cost!r}; expected 'geometric' or 'qp'")
+        obstacle_bits = [self.complex.region_bits[i] for i in range(1, len(regions))] \
+            if cfg.refine_regions else []
+        self._obstacle_bits = np.concatenate(obstacle_bits).astype(int) if obstacle_bits \
+            else np.zeros(0, int)
+
+    def _target_centre(self):
+        """Centre of the target region, clipped to the state domain (a Chebyshev centre for a polytope)."""
+        from .polytope import HPolytope
+
+        task = self.task
+        H, h = task.target.as_polytope()
+        keep = np.isfinite(h)
+        n = task.n_state
+        box_H = np.vstack([np.eye(n), -np.eye(n)])
+        box_h = np.concatenate([task.state_high, -np.asarray(task.state_low, float)])
+        centre, radius = HPolytope(np.vstack([H[keep], box_H]), np.concatenate([h[keep], box_h])).chebyshev_ball()
+        if hasattr(task.target, "low"):
+            centre = np.clip((np.maximum(task.target.low, task.state_low)
+                              + np.minimum(task.target.high, task.state_high)) / 2,
+                             task.state_low, task.state_high)
+        return np.asarray(centre, float)
+
+    def _plan(self, start) -> Plan:
+        cfg = self.config
+        return shortest_path(self.complex, start, self.labels.is_target, self.labels.is_barrier,
+                             self.cost, n_max=cfg.n_max, max_expansions=cfg.max_expansions)
+
+    @property
+    def active_plan(self) -> Plan:
+        return self.bco if self.bco is not None else self.plan
+
+    def _plan_summary(self) -> dict:
+        def one(p):
+            return None if p is None else {"status": p.status, "reason": p.reason,
+                                           "cost": p.total_cost, "cells": len(p.keys),
+                                           "expanded": p.expanded, "seconds": p.seconds}
+        return {"planner": self.config.planner, "exact": one(self.plan), "bco": one(self.bco),
+                "cells_built": len(self.complex.cells()) if hasattr(self.complex, "cells") else None}
+
+    # ------------------------------------------------------------------ route (waypoints)
+    def _signature(self, pattern) -> str:
+        return "".join("1" if b else "0" for b in np.asarray(pattern)[self._obstacle_bits])
+
+    def _set_route(self, plan: Plan):
+        """Group the plan's cells by obstacle-face bits: the free regions it passes, in order."""
+        self._route, self._route_points = [], []
+        if plan is None or not plan.reached:
+            return
+        for key in plan.keys:
+            cell = self.complex.cell(np.array([c == "1" for c in key]))
+            sig = self._signature(cell.pattern)
+            lo, hi = cell.polytope.bounding_box()
+            lo, hi = lo[: self.task.n_state], hi[: self.task.n_state]
+            if not self._route or self._route[-1] != sig:
+                self._route.append(sig)
+                self._route_points.append([lo, hi])
+            else:
+                box = self._route_points[-1]
+                box[0], box[1] = np.minimum(box[0], lo), np.maximum(box[1], hi)
+
+    def _reference(self, x):
+        """(x_ref, u_ref) for the measured state x (module docstring, "Tracking")."""
+        if self.config.tracking == "target" or len(self._route) <= 1:
+            return self.x_goal, self.u_ref
+        z = np.concatenate([x, self.u_ref])
+        sig = self._signature(self.complex.bits_at(np.clip(z, self.complex.lower, self.complex.upper)))
+        if sig not in self._route:
+            try:
+                self._set_route(self._plan(self.complex.cell_at(np.clip(z, self.complex.lower,
+                                                                       self.complex.upper))))
+                self.replans += 1
+            except ValueError:
+                pass
+            if sig not in self._route:
+                return self.x_goal, self.u_ref
+        k = len(self._route) - 1 - self._route[::-1].index(sig)
+        if k >= len(self._route) - 2:
+            return self.x_goal, self.u_ref
+        lo, hi = self._route_points[k + 1]
+        x_ref = self.x_goal.copy()
+        x_ref[: len(lo)] = (lo + hi) / 2
+        dims = np.flatnonzero(np.diag(self.Q) < 0.05 * np.diag(self.Q).max())
+        x_ref[dims] = self.x_goal[dims]
+        return x_ref, self.u_ref
+
+    # ------------------------------------------------------------------ online
+    def _locate(self, z):
+        try:
+            return self.complex.cell_at(np.clip(z, self.complex.lower, self.complex.upper))
+        except ValueError:
+            return None
+
+    def _allowed(self, cell) -> bool:
+        return not self.labels.is_barrier(cell)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        """One control action for observation ``obs`` (SB3 signature; ``state`` is passed through)."""
+        if self._controller is None:
+            raise ValueError("the agent has not learned yet: call learn(seed) or load(dir)")
+        x = np.asarray(obs, float).ravel()
+        if x.size != self.task.n_state or not np.all(np.isfinite(x)):
+            raise ValueError(f"observation must be a finite vector of length {self.task.n_state}, got {obs!r}")
+        if self._controller.x_bar is None or (episode_start is not None and bool(np.any(episode_start))):
+            self._controller.reset()
+            self._log = []
+            self.replans = 0
+        x_ref, u_ref = self._reference(x)
+        self._controller.set_transition(locate=self._locate, allowed=self._allowed,
+                                        x_ref=x_ref, u_ref=u_ref)
+        u, info = self._controller.step(x)
+        z = np.concatenate([x, u])
+        used = info.mode
+        in_cell = used is not None and self.complex.in_domain(z) and \
+            self.complex.cell_at(z).key == used
+        self._log.append({
+            "cell": used, "model_valid": bool(in_cell), "x_bar": info.x_bar.tolist(),
+            "u_bar": info.u_bar.tolist(), "tube": info.tube_halfwidth.tolist(),
+            "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
+            "x": x.tolist(), "u": u.tolist(), "x_ref": np.asarray(x_ref).tolist(),
+            "solve_ms": 1e3 * info.solve_time,
+        })
+        return u.astype(self.env.action_space.dtype), state
+
+    def episode_log(self) -> list:
+        """The per-step record of the current episode (see module docstring)."""
+        return list(self._log)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, directory) -> None:
+        """Model, complex, plan and config as npz/JSON (no pickle)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        self.network.save(d / "network.npz")
+        self.complex.save(d / "complex")
+        np.savez(d / "abstraction.npz", epsilon=self.epsilon)
+        (d / "config.json").write_text(self.config.to_json())
+        (d / "plan.json").write_text(json.dumps({
+            "plan": self.plan.to_dict(), "bco": None if self.bco is None else self.bco.to_dict()}))
+        (d / "report.json").write_text(json.dumps(self.report, indent=2, default=float))
+
+    @classmethod
+    def load(cls, directory, env) -> "AbstractionAgent":
+        """An agent restored by :meth:`save` for ``env`` (same task)."""
+        d = Path(directory)
+        agent = cls(env, AgentConfig.from_dict(json.loads((d / "config.json").read_text())))
+        agent.network = ReLUNetwork.load(d / "network.npz")
+        agent.epsilon = np.load(d / "abstraction.npz")["epsilon"]
+        agent._build_abstraction()
+        plans = json.loads((d / "plan.json").read_text())
+        agent.plan = Plan.from_dict(plans["plan"])
+        agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
+        agent.report = json.loads((d / "report.json").read_text())
+        agent._set_route(agent.active_plan)
+        return agent
+
+
+class TransitionQPCost:
+    """Edge cost = optimal value of the paper's one-cell transition QP (33)-(34).
+
+    From the state part of the current cell's Chebyshev centre, stay in the current cell and end
+    with (x_N, u) in the next cell (shortest horizon up to N); inf when no horizon is feasible.
+    A relaxed solution (the next cell farther than N steps) counts with its penalised cost.
+    """
+
+    def __init__(self, mpc: TubeMPC, u_ref):
+        self.mpc, self.u_ref = mpc, np.asarray(u_ref, float)
+
+    def __call__(self, from_cell, to_cell) -> float:
+        from .tube_mpc import terminal_from_mode
+
+        n = self.mpc.n
+        x0 = from_cell.centre[:n]
+        x_ref = to_cell.centre[:n]
+        sol = self.mpc.solve_transition(x0, from_cell, terminal_from_mode(to_cell, self.mpc.gain(to_cell)),
+                                        x_ref, self.u_ref)
+        return float(sol.cost) if sol.ok and np.isfinite(sol.cost) else float("inf")

@@ -1,0 +1,105 @@
+"""Configuration of the abstraction agent, and its presets per benchmark.
+
+``paper`` keeps the paper's sizes and training (section 6: Adam, lr 1e-3, batch 64, 200 epochs;
+vehicle 1500 samples / 25 neurons, leg 8000 / 40, pendulum 1000 / 16). ``default`` is what we
+measured to work better (see README, "Presets"); ``quick`` is a smoke-test size.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, replace
+
+
+@dataclass
+class AgentConfig:
+    """Everything the abstraction agent's pipeline needs, as plain data (JSON round trip)."""
+
+    # data
+    samples: int = 1500
+    data: str = "uniform"               # "uniform" (na_envs.data.sample_transitions) | "chirp" (leg)
+    validation_fraction: float = 0.2    # held out for the error bound
+    # model (agents.abstraction.model.ReLUModel)
+    hidden: tuple = (25,)
+    target: str = "delta"               # "next_state" | "delta" | "acceleration"
+    train_preset: str = "default"       # "default" | "paper"
+    train_options: dict = field(default_factory=dict)
+    # error bound and tube
+    error_bound: str = "heldout_max"    # which bound sets W (see agents.abstraction.error_bound)
+    safety_factor: float = 1.5          # paper: tube radius 1.5 x max model error
+    # abstraction
+    refine_regions: bool = True         # cut cells along obstacle/target faces
+    # planning
+    planner: str = "exact"              # "exact" (Dijkstra) | "bco" (Alg. 1)
+    n_max: int = 1
+    edge_cost: str = "geometric"        # "geometric" | "qp" (transition-QP optimal value)
+    max_expansions: int = 20000
+    # control (tube-MPC + minimax)
+    horizon: int = 20
+    q_weights: tuple = ()               # per state dim, relative to (domain range)^2; () -> ones
+    r_weights: tuple = ()               # per input dim, relative to (input range)^2; () -> ones
+    terminal_factor: float = 10.0       # P = terminal_factor x Q
+    gain_q: tuple = ()                  # minimax Q (35); () -> Q of the MPC
+    gain_r: tuple = ()                  # minimax R (35); () -> R of the MPC
+    alpha: float = 0.9                  # discount of the game (35)
+    gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
+    tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target"
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        for k in ("q_weights", "r_weights", "gain_q", "gain_r"):
+            d[k] = list(d[k])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AgentConfig":
+        d = dict(d)
+        for k in ("hidden", "q_weights", "r_weights", "gain_q", "gain_r"):
+            if k in d:
+                d[k] = tuple(d[k])
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown agent config keys {sorted(unknown)}")
+        return cls(**d)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+
+_PAPER_TRAINING = dict(train_preset="paper")
+
+PRESETS: dict[str, dict[str, AgentConfig]] = {
+    "vehicle": {
+        "paper": AgentConfig(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
+                             q_weights=(1.0, 1.0, 0.01), horizon=20),
+        "default": AgentConfig(samples=1500, hidden=(25,), target="delta",
+                               q_weights=(1.0, 1.0, 0.01), horizon=20),
+        "quick": AgentConfig(samples=800, hidden=(16,), target="delta", q_weights=(1.0, 1.0, 0.01),
+                             horizon=15, train_options={"epochs": 800}),
+    },
+    "pendulum": {
+        "paper": AgentConfig(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
+                             tracking="target", horizon=20),
+        "default": AgentConfig(samples=1000, hidden=(16,), target="delta", tracking="target",
+                               horizon=20),
+        "quick": AgentConfig(samples=600, hidden=(12,), target="delta", tracking="target",
+                             horizon=15, train_options={"epochs": 800}),
+    },
+    "leg": {
+        "paper": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",
+                             **_PAPER_TRAINING, tracking="target", horizon=20),
+        "default": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",
+                               tracking="target", horizon=20),
+        "quick": AgentConfig(samples=3000, data="chirp", hidden=(24,), target="acceleration",
+                             tracking="target", horizon=15, train_options={"epochs": 800}),
+    },
+}
+
+
+def preset(benchmark: str, name: str = "default", **overrides) -> AgentConfig:
+    """The agent configuration of ``benchmark`` under preset ``name``, with ``overrides``."""
+    if benchmark not in PRESETS:
+        raise ValueError(f"no agent presets for benchmark {benchmark!r}; known: {sorted(PRESETS)}")
+    if name not in PRESETS[benchmark]:
+        raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS[benchmark])}")
+    return replace(PRESETS[benchmark][name], **overrides)
