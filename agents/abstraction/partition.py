@@ -48,10 +48,11 @@ class Cell:
     wall), Chebyshev `centre`/`radius`, and per facet a relative-interior point (`facet_points`)."""
 
     def __init__(self, complex_: "CellComplex", pattern: np.ndarray, interior_point: np.ndarray,
-                 full: HPolytope | None = None, bits: np.ndarray | None = None, ball=None):
+                 full: HPolytope | None = None, bits: np.ndarray | None = None, ball=None,
+                 key: str | None = None):
         self._cx = complex_
         self.pattern = pattern
-        self.key = pattern_key(pattern)
+        self.key = pattern_key(pattern) if key is None else key
         self.interior_point = interior_point    # a point strictly inside (slack > tol)
         self._full, self._bits = full, bits     # all rows (normalised, deduplicated) and their bits
         self._ball = ball
@@ -380,13 +381,18 @@ class CellComplex:
                 nrm = np.linalg.norm(a, axis=1)
             else:
                 a1, b1 = S_glob[k], s_glob[k]
-                v = V @ a1 + b1
-                nrm = np.full(n_nodes, np.linalg.norm(a1))
+                n1 = np.linalg.norm(a1)
+                nrm = np.full(n_nodes, n1)
+                v = V @ (a1 / max(n1, 1e-300)) + b1 / max(n1, 1e-300)
             const = nrm <= 1e-12
-            v = v / np.where(const, 1.0, nrm)[vid]
+            if deep and layer >= 1:
+                v = v / np.where(const, 1.0, nrm)[vid]
+            # each node's points are contiguous (blocks in any order)
             starts = np.flatnonzero(np.r_[True, vid[1:] != vid[:-1]])
-            vmax = np.maximum.reduceat(v, starts)
-            vmin = np.minimum.reduceat(v, starts)
+            gid = vid[starts]
+            vmax = np.empty(n_nodes); vmin = np.empty(n_nodes)
+            vmax[gid] = np.maximum.reduceat(v, starts)
+            vmin[gid] = np.minimum.reduceat(v, starts)
             has1, has0 = vmax > 2 * tol, vmin < -2 * tol
             if np.any(const):                               # dead neuron of a deep layer: sign of beta
                 ci = np.flatnonzero(const)
@@ -405,7 +411,8 @@ class CellComplex:
             # points of unsplit nodes go to their only child; of split nodes to the side(s) they are on
             keep_one = ~sp_pt
             side_one = np.where(has1[vid], 1, 0)
-            parts_V, parts_M, parts_id = [V[keep_one]], [M[keep_one]], [child[vid[keep_one], side_one[keep_one]]]
+            keep_V, keep_M, keep_id = V[keep_one], M[keep_one], child[vid[keep_one], side_one[keep_one]]
+            parts_V, parts_M, parts_id = [], [], []
             if np.any(split):
                 sv, svid, sM = v[sp_pt], vid[sp_pt], M[sp_pt]
                 sV = V[sp_pt]
@@ -439,11 +446,14 @@ class CellComplex:
                     parts_V += [Vn, Vn]
                     parts_M += [Mn, Mn]
                     parts_id += [child[nid, 1], child[nid, 0]]
-            V = np.concatenate(parts_V)
-            M = np.concatenate(parts_M)
-            vid = np.concatenate(parts_id)
-            order = np.argsort(vid, kind="stable")
-            V, M, vid = V[order], M[order], vid[order]
+            if parts_V:    # points of split nodes: grouped by child and appended as new blocks
+                sid = np.concatenate(parts_id)
+                order = np.argsort(sid, kind="stable")
+                V = np.concatenate([keep_V, np.concatenate(parts_V)[order]])
+                M = np.concatenate([keep_M, np.concatenate(parts_M)[order]])
+                vid = np.concatenate([keep_id, sid[order]])
+            else:
+                V, M, vid = keep_V, keep_M, keep_id
             nb = np.empty((cl.shape[0], k + 1), dtype=bool)
             nb[:, :k] = node_bits[cl[:, 0]]
             nb[:, k] = cl[:, 1].astype(bool)
@@ -458,7 +468,8 @@ class CellComplex:
         # leaves: the vertex centroid proves non-emptiness when its slack exceeds tol; else one LP
         starts = np.flatnonzero(np.r_[True, vid[1:] != vid[:-1]])
         counts = np.diff(np.r_[starts, vid.size])
-        cen = np.add.reduceat(V, starts, axis=0) / counts[:, None]
+        cen = np.empty((node_bits.shape[0], d))
+        cen[vid[starts]] = np.add.reduceat(V, starts, axis=0) / counts[:, None]
         slack = np.minimum(cen - self.lower, self.upper - cen).min(axis=1)
         if deep:
             for i, bits in enumerate(node_bits):
@@ -472,15 +483,17 @@ class CellComplex:
             val = np.where(node_bits, 1.0, -1.0) * (cen @ S_glob.T + s_glob) / np.maximum(nr, 1e-300)
             slack = np.minimum(slack, val.min(axis=1) if self.n_bits else np.inf)
         cells = []
+        allkeys = (node_bits.view(np.uint8) + 48).tobytes().decode("ascii")
+        nbit = self.n_bits
         for i, bits in enumerate(node_bits):
-            key = pattern_key(bits)
+            key = allkeys[i * nbit: (i + 1) * nbit]
             if key in self._cache:
                 c = self._cache[key]
                 if c is not None:
                     cells.append(c)
                 continue
             if slack[i] > tol:
-                c = Cell(self, bits, cen[i])
+                c = Cell(self, bits, cen[i], key=key)
             else:
                 poly, rowbits = self.cell_polytope(bits)
                 centre, radius = poly.chebyshev_ball()
@@ -596,18 +609,19 @@ def _edge_pairs(Mp, Mq, gp, gq, d):
 
     ip, hp = keys(Mp, sp)
     iq, hq = keys(Mq, sq)
-    # join on (node, hash)
-    node = np.r_[gp[ip], gq[iq]]
-    h = np.r_[hp, hq]
+    # join on (node, hash): in a simple polytope each (d - 1)-subset is one edge, met by at most
+    # two points; a pair is two neighbours in sorted order with equal keys on opposite sides
+    with np.errstate(over="ignore"):
+        key = np.r_[hp ^ (gp[ip].astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)),
+                    hq ^ (gq[iq].astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15))]
     who = np.r_[ip, iq]
     side = np.r_[np.zeros(ip.size, bool), np.ones(iq.size, bool)]
-    order = np.lexsort((h, node))
-    node, h, who, side = node[order], h[order], who[order], side[order]
-    brk = np.r_[True, (node[1:] != node[:-1]) | (h[1:] != h[:-1])]
-    grp = np.cumsum(brk) - 1
-    a, b2 = _pairs_by_group(grp[~side], grp[side])
-    P = [who[~side][a]]
-    Q = [who[side][b2]]
+    order = np.argsort(key)
+    key, who, side = key[order], who[order], side[order]
+    m = np.flatnonzero((key[1:] == key[:-1]) & (side[1:] != side[:-1]))
+    first_p = ~side[m]
+    P = [np.where(first_p, who[m], who[m + 1])]
+    Q = [np.where(first_p, who[m + 1], who[m])]
     # degenerate points: all pairs within their node
     dp, dq = np.flatnonzero(cp != d), np.flatnonzero(cq != d)
     if dp.size:
@@ -621,7 +635,7 @@ def _edge_pairs(Mp, Mq, gp, gq, d):
     if P.size:
         ok = np.bitwise_count(Mp[P] & Mq[Q]).sum(axis=1) >= d - 1
         P, Q = P[ok], Q[ok]
-        if P.size > 1:   # a pair may be found twice (hash collisions of several subsets)
+        if dp.size or dq.size:   # a pair may be found twice
             u = np.unique(np.c_[P, Q], axis=0)
             P, Q = u[:, 0], u[:, 1]
     return P, Q
