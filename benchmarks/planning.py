@@ -11,11 +11,13 @@ obstacle faces; geometric edge cost (distance between cell centres in state coor
 (x, y, theta)) until the transition-QP cost exists. Each planner run gets a fresh complex and a
 fresh cost cache, so LPs and cost evaluations are its own.
 
-Runs: BCO as written and BCO guided by the distance-to-target heuristic, Dijkstra and A* (same
-heuristic, consistent for this cost), each with n_max = 1 and 2; for n_max = 2 the exact planner
-is run with both candidate enumerations (all flips, as BCO; facet walk, exact for one hidden layer).
-Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds and
-BCO's gap to the optimum of the same n_max.
+Runs: BCO as written (all flips, Alg. 1) and BCO guided by the distance-to-target heuristic,
+each with n_max = 1 and 2; the exact planner: Dijkstra and A* (same heuristic, consistent for this
+cost) with n_max = 1 (facet neighbours) and n_max = 2 over the facet walk (exact for one hidden
+layer, multi-bit moves only through free cells); ``--flips2`` adds A* over all flips (BCO's graph,
+which may cut a barrier's corner; slow). One A* run uses the joint-space distance instead.
+Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (and
+the part spent inside the complex) and the gap to the exact optimum of the same n_max and cost.
 """
 from __future__ import annotations
 
@@ -76,21 +78,24 @@ def target_box(task):
     return None
 
 
-def run(name, fn, make_complex, task, n_max, **kw):
+def run(name, fn, make_complex, task, n_max, joint=False, **kw):
     cx = make_complex()
     labels = label_cells(cx, task)
-    cost = CachedCost(GeometricCost(cx))
+    cost = CachedCost(GeometricCost(cx, joint=joint))
     box = target_box(task)
+    if box is not None and joint:  # the heuristic measures where the cost does: (x, u)
+        box = (np.r_[box[0], task.action_low], np.r_[box[1], task.action_high])
     heuristic = BoxDistanceHeuristic(cost.cost, *box) if (kw.pop("guided", False) and box) else None
     if heuristic is not None:
         kw["heuristic"] = heuristic
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cx.stats.get("seconds", 0.0)
     plan = fn(cx, labels.initial, labels.is_target, labels.is_barrier, cost, n_max=n_max, **kw)
     wall = time.perf_counter() - t0
-    return {"planner": name, "n_max": n_max, "status": plan.status,
+    return {"planner": name, "n_max": n_max, "cost": "joint" if joint else "state", "status": plan.status,
             "path_cost": plan.total_cost if math.isfinite(plan.total_cost) else None,
             "cells_on_path": len(plan.keys), "expanded": plan.expanded,
             "cost_evaluations": plan.cost_evaluations, "lps": plan.lps, "seconds": round(wall, 4),
+            "complex_seconds": round(cx.stats.get("seconds", 0.0) - c0, 4),
             "reason": plan.reason}
 
 
@@ -101,8 +106,10 @@ def main(argv=None) -> int:
     ap.add_argument("--hidden", type=int, default=25)
     ap.add_argument("--epochs", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-steps", type=int, default=500, help="BCO step budget")
-    ap.add_argument("--skip-flips2", action="store_true", help="skip exact n_max=2 over all flips")
+    ap.add_argument("--max-steps", type=int, default=200, help="BCO step budget")
+    ap.add_argument("--flips2", action="store_true",
+                    help="also run the exact planner with n_max=2 over all flips (slow: an LP per pattern)")
+    ap.add_argument("--quick", action="store_true", help="skip the uninformed Dijkstra runs")
     args = ap.parse_args(argv)
 
     import gymnasium
@@ -134,20 +141,25 @@ def main(argv=None) -> int:
         runs.append(run("bco+heuristic", bco_plan, make_complex, task, n_max, max_steps=args.max_steps,
                         guided=True))
         if n_max == 1:
-            runs.append(run("dijkstra", shortest_path, make_complex, task, 1))
+            if not args.quick:
+                runs.append(run("dijkstra", shortest_path, make_complex, task, 1))
             runs.append(run("astar", shortest_path, make_complex, task, 1, guided=True))
+            runs.append(run("astar", shortest_path, make_complex, task, 1, guided=True, joint=True))
         else:
             runs.append(run("astar[facets]", shortest_path, make_complex, task, 2, guided=True,
                             candidates="facets"))
-            runs.append(run("dijkstra[facets]", shortest_path, make_complex, task, 2, candidates="facets"))
-            if not args.skip_flips2:
+            if not args.quick:
+                runs.append(run("dijkstra[facets]", shortest_path, make_complex, task, 2,
+                                candidates="facets"))
+            if args.flips2:
                 runs.append(run("astar[flips]", shortest_path, make_complex, task, 2, guided=True,
                                 candidates="flips"))
     for n_max in (1, 2):
-        opt = min((r["path_cost"] for r in runs if r["n_max"] == n_max and r["planner"].startswith(("dijkstra", "astar"))
-                   and r["path_cost"] is not None), default=None)
+        exact = [r for r in runs if r["n_max"] == n_max and r["cost"] == "state"
+                 and r["planner"].startswith(("dijkstra", "astar")) and r["path_cost"] is not None]
+        opt = min((r["path_cost"] for r in exact), default=None)
         for r in runs:
-            if r["n_max"] == n_max:
+            if r["n_max"] == n_max and r["cost"] == "state":
                 r["optimum"] = opt
                 r["gap"] = (None if opt is None or r["path_cost"] is None
                             else round(r["path_cost"] / opt - 1.0, 4) if opt > 0 else 0.0)
@@ -161,9 +173,9 @@ def main(argv=None) -> int:
         print(json.dumps(out, indent=1))
     else:
         for r in runs:
-            print(f"{r['planner']:>16} n_max={r['n_max']} {r['status']:>16} cost={r['path_cost']} "
-                  f"gap={r['gap']} path={r['cells_on_path']} exp={r['expanded']} "
-                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s")
+            print(f"{r['planner']:>16} n_max={r['n_max']} {r['cost']} {r['status']:>16} cost={r['path_cost']} "
+                  f"gap={r.get('gap')} path={r['cells_on_path']} exp={r['expanded']} "
+                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s (complex {r['complex_seconds']}s)")
     return 0
 
 

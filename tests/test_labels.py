@@ -4,7 +4,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from agents.abstraction.costs import GeometricCost
+from agents.abstraction.automaton import WeightedAutomaton
+from agents.abstraction.costs import CachedCost, GeometricCost
 from agents.abstraction.labels import (
     InitialInObstacleError, LabellingError, TargetInObstacleError, label_cells)
 from agents.abstraction.network import ReLUNetwork
@@ -154,8 +155,14 @@ def test_bad_regions_raise():
 def test_plan_on_refined_complex_avoids_obstacle(seed):
     cx = complex_(seed, refined=True)
     lab = label_cells(cx, TASK)
-    plan = shortest_path(cx, lab.initial, lab.is_target, lab.is_barrier, GeometricCost(2))
+    cost = CachedCost(GeometricCost(2))
+    plan = shortest_path(cx, lab.initial, lab.is_target, lab.is_barrier, cost)
     assert plan.reached
     assert not any(lab.is_barrier(c) for c in plan.cells)
     assert lab.is_target(plan.cells[-1])
     assert TARGET.contains(plan.cells[-1].centre[:2])[0]
+    aut = WeightedAutomaton.from_exploration(cx, cost, lab, meta=lab.describe())
+    assert aut.keys_with("initial") == [lab.initial.key]
+    assert "target" in aut.cells[plan.keys[-1]].labels
+    assert not any("barrier" in aut.cells[k].labels for k in plan.keys)
+    assert WeightedAutomaton.from_json(aut.to_json()) == aut

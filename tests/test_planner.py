@@ -282,3 +282,19 @@ def test_key_pattern_round_trip():
     assert key_of(p) == "1011" and (pattern_of("1011") == p).all()
     with pytest.raises(ValueError):
         pattern_of("10a")
+
+
+def test_multi_bit_moves_across_barrier_corners_only_in_flips_mode():
+    # 2 x 2 grid, both cells beside the diagonal are barriers: Alg. 1's flips jump the corner,
+    # the facet walk offers a 2-bit move only through free adjacent cells
+    cx = grid_complex([1], [1], 2, 2)
+    start, target = grid_cell(cx, 0, 0), grid_cell(cx, 1, 1)
+    barrier = {grid_cell(cx, 1, 0).key, grid_cell(cx, 0, 1).key}
+    cost = GeometricCost(2)
+    flips = shortest_path(cx, start, {target.key}, barrier, cost, n_max=2, candidates="flips")
+    facets = shortest_path(cx, start, {target.key}, barrier, cost, n_max=2, candidates="facets")
+    assert flips.reached and flips.keys == [start.key, target.key]
+    assert facets.status == "unreachable"
+    assert bco_plan(cx, start, {target.key}, barrier, cost, n_max=2, candidates="facets").status == "stalled"
+    free = shortest_path(cx, start, {target.key}, {grid_cell(cx, 1, 0).key}, cost, n_max=2, candidates="facets")
+    assert free.keys == [start.key, target.key]

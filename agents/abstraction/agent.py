@@ -295,19 +295,24 @@ class AbstractionAgent:
         x_ref, u_ref = self._reference(x)
         self._controller.set_transition(locate=self._locate, allowed=self._allowed,
                                         x_ref=x_ref, u_ref=u_ref)
+        in_tube = self._controller.contains(x)
         u, info = self._controller.step(x)
         z = np.concatenate([x, u])
         used = info.mode
-        in_cell = used is not None and self.complex.in_domain(z) and \
-            self.complex.cell_at(z).key == used
+        in_cell = used is not None and self._in_cell(used, z)
         self._log.append({
             "cell": used, "model_valid": bool(in_cell), "x_bar": info.x_bar.tolist(),
             "u_bar": info.u_bar.tolist(), "tube": info.tube_halfwidth.tolist(),
             "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
-            "x": x.tolist(), "u": u.tolist(), "x_ref": np.asarray(x_ref).tolist(),
+            "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_ref": np.asarray(x_ref).tolist(),
             "solve_ms": 1e3 * info.solve_time,
         })
         return u.astype(self.env.action_space.dtype), state
+
+    def _in_cell(self, key: str, z, tol: float = 1e-7) -> bool:
+        """Whether z lies in the (closed) cell ``key``: the model-validity check of one step."""
+        cell = self.complex.cell(np.array([c == "1" for c in key]))
+        return cell is not None and bool(cell.polytope.contains(z, tol=tol))
 
     def episode_log(self) -> list:
         """The per-step record of the current episode (see module docstring)."""

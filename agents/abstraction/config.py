@@ -79,11 +79,11 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     },
     "pendulum": {
         "paper": AgentConfig(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
-                             tracking="target", horizon=20),
+                             tracking="target", horizon=20, q_weights=(1.0, 0.01)),
         "default": AgentConfig(samples=1000, hidden=(16,), target="delta", tracking="target",
-                               horizon=20),
+                               horizon=20, q_weights=(1.0, 0.01)),
         "quick": AgentConfig(samples=600, hidden=(12,), target="delta", tracking="target",
-                             horizon=15, train_options={"epochs": 800}),
+                             horizon=15, q_weights=(1.0, 0.01), train_options={"epochs": 200}),
     },
     "leg": {
         "paper": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",

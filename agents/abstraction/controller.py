@@ -102,6 +102,13 @@ class HybridController:
         self.fallbacks = 0
         self.reinits = 0
 
+    def contains(self, x, tol: float = 1e-9) -> bool | None:
+        """Whether the measured x lies in the current tube cross-section x_bar + E (None before
+        the first step): the tube-containment check, made before ``step`` may re-initialise."""
+        if self.x_bar is None:
+            return None
+        return bool(np.all(np.abs(np.asarray(x, float) - self.x_bar) <= self._error_box() + tol))
+
     # ------------------------------------------------------------ internals
     def _error_box(self):
         if self._fixed_Z is not None:

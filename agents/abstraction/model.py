@@ -148,7 +148,7 @@ class ReLUModel:
                     loss = torch.mean((net(zt[idx]) - yt[idx]) ** 2)
                     loss.backward()
                     opt.step()
-                    total += float(loss) * idx.numel()
+                    total += float(loss.detach()) * idx.numel()
                 self.history["train"].append(total / n)
                 if sched is not None:
                     sched.step()

@@ -599,13 +599,24 @@ def _edge_pairs(Mp, Mq, gp, gq, d):
     sp, sq = np.flatnonzero(cp == d), np.flatnonzero(cq == d)
 
     def keys(M, idx):
-        bits = np.unpackbits(M[idx].view(np.uint8), axis=1, bitorder="little").astype(bool)
-        cols = np.nonzero(bits)[1].reshape(idx.size, d)
+        """(point index, hash of its active set minus one constraint) for each active constraint."""
+        Ms = M[idx]
         with np.errstate(over="ignore"):
-            H = (M[idx] * mult).sum(axis=1, dtype=np.uint64)
-            w, b = cols // 64, (cols % 64).astype(np.uint64)
-            Hs = H[:, None] - mult[w] * (np.uint64(1) << b)
-        return np.repeat(idx, d), Hs.ravel()
+            H = (Ms * mult).sum(axis=1, dtype=np.uint64)
+            out_i, out_h = [], []
+            for w in range(n_w):
+                m = Ms[:, w].copy()
+                for _ in range(d):
+                    lsb = m & (~m + np.uint64(1))
+                    nz = np.flatnonzero(lsb)
+                    if nz.size == 0:
+                        break
+                    out_i.append(idx[nz])
+                    out_h.append(H[nz] - mult[w] * lsb[nz])
+                    m ^= lsb
+        if not out_i:
+            return np.zeros(0, np.int64), np.zeros(0, np.uint64)
+        return np.concatenate(out_i), np.concatenate(out_h)
 
     ip, hp = keys(Mp, sp)
     iq, hq = keys(Mq, sq)

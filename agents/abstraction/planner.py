@@ -13,7 +13,9 @@ with 1 <= |S_m xor S_n| <= N_max, weighted by the caller's transition cost d(S_m
   hidden layer (plus region-face bits) the cells form a hyperplane arrangement and this finds
   exactly the non-empty patterns within N_max flips (a generic segment between two cells crosses
   only the hyperplanes they differ in, once each), with far fewer LPs. For deeper nets it is a
-  subset. With N_max = 1 it is the facet-neighbour graph.
+  subset. With N_max = 1 it is the facet-neighbour graph. The planners let the walk pass only
+  through non-barrier cells, so a multi-bit move is offered only when a chain of adjacent free
+  cells realises it; ``"flips"`` cannot tell and may cut across a barrier's corner.
 
 ``targets`` and ``barrier`` are either predicates ``cell -> bool`` or collections of cell keys.
 ``start`` is a Cell, a pattern (bool array) or a key string.
@@ -96,11 +98,15 @@ def _lps(complex_: Any) -> int:
 
 
 # --------------------------------------------------------------------------- candidates
-def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips") -> Iterator[Any]:
+def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips",
+                    through: Callable[[Any], bool] | None = None) -> Iterator[Any]:
     """Non-empty cells S_n with 1 <= |S_m xor S_n| <= n_max from ``cell`` = S_m (see module doc).
 
     Yielded in order of the number of flipped bits, each cell once. Barrier filtering is left to
-    the caller (the intermediate cells of the ``"facets"`` walk may be barrier cells).
+    the caller. ``through`` (``"facets"`` mode only): a predicate on cells; the walk does not
+    continue from cells where it is False, so a multi-bit move is offered only if a chain of
+    adjacent admissible cells realises it (pass "not a barrier" to forbid cutting an obstacle's
+    corner; ``"flips"`` mode, as Alg. 1, cannot tell and may jump across barrier cells).
     """
     if not isinstance(n_max, (int, np.integer)) or n_max < 1:
         raise ValueError(f"n_max must be an int >= 1, got {n_max!r}")
@@ -131,7 +137,7 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
                     nxt.append(nb)
         nxt.sort(key=lambda c: c.key)
         yield from nxt
-        frontier = nxt
+        frontier = nxt if through is None else [c for c in nxt if through(c)]
 
 
 # --------------------------------------------------------------------------- plan
@@ -272,6 +278,7 @@ def bco_plan(
     meter = _Meter(complex_, cost)
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
+    free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
     current = resolve_cell(complex_, start)
     _check_start(current, is_barrier)
     cells, edge_costs = [current], []
@@ -293,7 +300,7 @@ def bco_plan(
         expanded += 1
         best, best_q, best_c = None, math.inf, math.inf
         n_seen = n_visited = n_barrier = n_inf = 0
-        for nb in candidate_cells(complex_, current, n_max, candidates):
+        for nb in candidate_cells(complex_, current, n_max, candidates, free):
             n_seen += 1
             if nb.key in visited:
                 n_visited += 1
@@ -356,6 +363,7 @@ def shortest_path(
     meter = _Meter(complex_, cost)
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
+    free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
     start_cell = resolve_cell(complex_, start)
     _check_start(start_cell, is_barrier)
     h = (lambda c: 0.0) if heuristic is None else (lambda c: float(heuristic(c)))
@@ -394,7 +402,7 @@ def shortest_path(
                                    f"no target within max_expansions={max_expansions}",
                                    expanded=expanded, method=method, n_max=n_max, cells=[start_cell]))
         expanded += 1
-        for nb in candidate_cells(complex_, cell, n_max, mode):
+        for nb in candidate_cells(complex_, cell, n_max, mode, free):
             if nb.key in closed or is_barrier(nb):
                 continue
             c = meter(cell, nb)
@@ -492,6 +500,7 @@ def cost_to_go(
     meter = _Meter(complex_, cost)
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
+    free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
     allowed = None if within is None else set(within)
     if seeds is None:
         if allowed is None:
@@ -527,7 +536,7 @@ def cost_to_go(
             break
         expanded += 1
         cell = cells[key]
-        for pred in candidate_cells(complex_, cell, n_max, mode):
+        for pred in candidate_cells(complex_, cell, n_max, mode, free):
             if pred.key in value or is_barrier(pred) or (allowed is not None and pred.key not in allowed):
                 continue
             c = meter(pred, cell)  # the edge pred -> cell, in the forward direction

@@ -1,0 +1,398 @@
+#!/usr/bin/env python
+"""Reproduce section 6 of the paper on the na_envs benchmarks, and report what it does not.
+
+    python evaluate.py                       # all benchmarks, default preset
+    python evaluate.py --benchmark pendulum --preset quick --seeds 2
+
+For each benchmark it learns the abstraction agent once per seed (for the pendulum once per seed
+and disturbance level), runs the episodes with the shared evaluation loop, and writes into
+``<out>/<benchmark>/``: ``results.json`` (every rate, timing and error statistic, with the
+paper's figures beside ours), ``table.md`` / ``table.csv`` (the paper-style table) and PNG figures.
+
+Definitions used in the tables:
+* error statistics (Tables 1-3): per step, real minus nominal state (x_k - x_bar_k) over all
+  steps of all episodes; "max" and "mean" of its absolute value, "var" of the signed error;
+* success: see agents/evaluation.py (reach without violation; for hold tasks also in the target
+  at the last step); violation rate: episodes with any constraint violation;
+* tube containment: steps whose measured state lies in the tube cross-section predicted for it;
+* model validity: steps whose real (x, u) lies in the cell used for the prediction.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+PRESETS = ("quick", "default", "paper")
+DEFAULT_SEEDS = {"quick": 1, "default": 2, "paper": 2}
+DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2}
+
+
+def parse_args(argv=None):
+    from agents.suite import BENCHMARKS
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--benchmark", default="all",
+                   help=f"comma-separated benchmarks among {sorted(BENCHMARKS)}, or 'all' (default)")
+    p.add_argument("--preset", default="default", choices=PRESETS,
+                   help="agent sizes/training: 'quick' smoke test, 'default' measured-better "
+                        "settings, 'paper' the paper's sizes and training (default: default)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="number of seeds 0..N-1; each seed learns its own agent "
+                        f"(default: {DEFAULT_SEEDS})")
+    p.add_argument("--episodes", type=int, default=None,
+                   help=f"episodes per seed, from a fixed list of initial states (default: {DEFAULT_EPISODES})")
+    p.add_argument("--out", default="results", help="output folder (default: results/)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="seeds run in parallel processes through joblib (default 1)")
+    p.add_argument("--agent", default="abstraction", choices=("abstraction",),
+                   help="which agent to evaluate (default: the abstraction agent)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    args = p.parse_args(argv)
+    names = sorted(BENCHMARKS) if args.benchmark == "all" else [
+        b.strip() for b in args.benchmark.split(",") if b.strip()]
+    bad = [b for b in names if b not in BENCHMARKS]
+    if bad or not names:
+        p.error(f"unknown benchmark {bad or args.benchmark!r}; choose from {sorted(BENCHMARKS)} or 'all'")
+    args.benchmarks = ["pendulum", "vehicle", "leg"] if args.benchmark == "all" else names
+    args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
+    args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
+    if args.seeds < 1:
+        p.error(f"--seeds must be >= 1, got {args.seeds}")
+    if args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.jobs < 1:
+        p.error(f"--jobs must be >= 1, got {args.jobs}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        p.error(f"--out {str(out)!r} exists and is not a folder")
+    return args
+
+
+# --------------------------------------------------------------------------- one seed
+def _step_rates(logs):
+    steps = [s for log in logs for s in log]
+    if not steps:
+        return {}
+    tube = [s["in_tube"] for s in steps if s["in_tube"] is not None]
+    return {
+        "steps": len(steps),
+        "model_validity_rate": float(np.mean([s["model_valid"] for s in steps])),
+        "tube_containment_rate": float(np.mean(tube)) if tube else None,
+        "saturation_rate": float(np.mean([s["saturated"] for s in steps])),
+        "qp_fallback_rate": float(np.mean([s["status"].startswith("fallback") for s in steps])),
+        "reinit_rate": float(np.mean([s["reinitialised"] for s in steps])),
+        "control_step_ms_median": float(np.median([s["solve_ms"] for s in steps])),
+        "control_step_ms_p99": float(np.percentile([s["solve_ms"] for s in steps], 99)),
+    }
+
+
+def _errors(logs, transform=None):
+    """Real minus nominal per step (optionally mapped, e.g. to joint angles)."""
+    rows = []
+    for log in logs:
+        for s in log:
+            x, xb = np.asarray(s["x"]), np.asarray(s["x_bar"])
+            rows.append(transform(x) - transform(xb) if transform else x - xb)
+    return np.array(rows)
+
+
+def _error_stats(err, names, scale=1.0):
+    if err.size == 0:
+        return {}
+    return {n: {"max": float(np.abs(err[:, i]).max() * scale), "var": float(np.var(err[:, i] * scale)),
+                "mean": float(np.abs(err[:, i]).mean() * scale)} for i, n in enumerate(names)}
+
+
+def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, env_kwargs=None):
+    """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories)."""
+    import gymnasium
+
+    import na_envs  # noqa: F401  (registers the environments)
+    from agents.abstraction.agent import AbstractionAgent
+    from agents.abstraction.config import preset
+    from agents.evaluation import initial_states, run_episode
+    from agents.suite import get_benchmark
+
+    bench = get_benchmark(benchmark)
+    kwargs = {**bench.env_kwargs, **(env_kwargs or {})}
+    env = gymnasium.make(bench.env_id, **kwargs)
+    t0 = time.perf_counter()
+    agent = AbstractionAgent(env, preset(benchmark, preset_name))
+    try:
+        agent.learn(seed=seed)
+    except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
+        return {"seed": seed, "failed": f"{type(exc).__name__}: {exc}", "episodes": []}
+    offline_s = time.perf_counter() - t0
+    records = []
+    for k, x0 in enumerate(initial_states(env, episodes, seed)):
+        rec = run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
+                          success_kind=bench.success_kind)
+        records.append(rec)
+    report = dict(agent.report)
+    report["timing"]["offline_s"] = offline_s
+    out = {
+        "seed": seed, "report": report, "episodes": [r.summary() for r in records],
+        "logs": [r.agent_log for r in records], "states": [r.states.tolist() for r in records],
+        "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
+        "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
+        "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else 0,
+        "gains": {k: g.source for k, g in agent._gains.items()},
+    }
+    if seed == 0:
+        out["_agent"] = agent           # for figures (in-process runs only)
+    return out
+
+
+# --------------------------------------------------------------------------- aggregation
+def summarise(benchmark, seeds_out, preset_name, extra=None):
+    from agents.suite import get_benchmark
+
+    bench = get_benchmark(benchmark)
+    eps = [e for s in seeds_out for e in s["episodes"]]
+    logs = [l for s in seeds_out for l in s.get("logs", [])]
+    failures = [{"seed": s["seed"], "reason": s["failed"]} for s in seeds_out if "failed" in s]
+    ok = [s for s in seeds_out if "failed" not in s]
+    timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "offline_s")
+    timing = {k: float(np.mean([s["report"]["timing"][k] for s in ok])) for k in timing_keys} if ok else {}
+    res = {
+        "benchmark": benchmark, "preset": preset_name, "seeds": len(seeds_out),
+        "episodes": len(eps) + len(failures),
+        "success_rate": float(np.mean([e["success"] for e in eps] + [False] * len(failures)))
+        if eps or failures else 0.0,
+        "violation_rate": float(np.mean([e["violation"] for e in eps])) if eps else None,
+        "failures": failures,
+        **_step_rates(logs),
+        "samples": ok[0]["report"]["samples"] if ok else None,
+        "epsilon": {"per_state_dim": np.mean([s["report"]["epsilon"] for s in ok], 0).tolist() if ok else None,
+                    "bound": ok[0]["report"]["epsilon_bound"] if ok else None},
+        "model_error_heldout": {"max": np.max([s["report"]["error_heldout"]["max"] for s in ok], 0).tolist()
+                                if ok else None},
+        "cells": {"built": float(np.mean([s["cells_built"] for s in ok])) if ok else None,
+                  "on_plan": float(np.mean([s["plan_cells"] for s in ok])) if ok else None},
+        "plan": {"planner": ok[0]["report"]["plan"]["planner"] if ok else None,
+                 "cost": [s["report"]["plan"]["exact"]["cost"] for s in ok],
+                 "exact_cost": [s["report"]["plan"]["exact"]["cost"] for s in ok],
+                 "bco_cost": [(s["report"]["plan"]["bco"] or {}).get("cost") for s in ok],
+                 "status": [s["report"]["plan"]["exact"]["status"] for s in ok]},
+        "timing": {**timing,
+                   "control_step_ms_median": _step_rates(logs).get("control_step_ms_median"),
+                   "control_step_ms_p99": _step_rates(logs).get("control_step_ms_p99")},
+        "gain_sources": sorted({v for s in ok for v in s["gains"].values()}),
+        "per_episode": eps,
+        "paper": bench.paper_table,
+    }
+    if extra:
+        res.update(extra)
+    return res
+
+
+def _write_table(out_dir, title, header, rows):
+    md = [f"### {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(_fmt(v) for v in r) + " |" for r in rows]
+    (out_dir / "table.md").write_text("\n".join(md) + "\n")
+    with open(out_dir / "table.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    return "\n".join(md)
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _rates_rows(res):
+    keys = ("success_rate", "violation_rate", "tube_containment_rate", "model_validity_rate",
+            "saturation_rate", "qp_fallback_rate")
+    rows = [[k, res.get(k)] for k in keys]
+    t = res["timing"]
+    rows += [[k, t.get(k)] for k in ("data_s", "train_s", "partition_s", "plan_s",
+                                     "control_step_ms_median", "control_step_ms_p99")]
+    rows += [["cells built (mean)", res["cells"]["built"]], ["cells on plan (mean)", res["cells"]["on_plan"]],
+             ["samples", res["samples"]], ["epsilon", res["epsilon"]["per_state_dim"]]]
+    return rows
+
+
+# --------------------------------------------------------------------------- benchmarks
+def _run_seeds(benchmark, args, env_kwargs=None, tag=""):
+    from joblib import Parallel, delayed
+
+    from tqdm.auto import tqdm
+
+    seeds = range(args.seeds)
+    if args.jobs > 1:
+        outs = Parallel(n_jobs=args.jobs)(
+            delayed(run_seed)(benchmark, args.preset, s, args.episodes, env_kwargs) for s in seeds)
+    else:
+        outs = [run_seed(benchmark, args.preset, s, args.episodes, env_kwargs)
+                for s in tqdm(seeds, desc=f"{benchmark}{tag}", leave=False)]
+    return outs
+
+
+def evaluate_vehicle_or_leg(benchmark, args, out_dir):
+    from agents.suite import get_benchmark
+
+    seeds_out = _run_seeds(benchmark, args)
+    logs = [l for s in seeds_out for l in s.get("logs", [])]
+    if benchmark == "vehicle":
+        names, err, scale, unit = ("dx", "dy", "dtheta"), _errors(logs), 1.0, ("m", "m", "rad")
+    else:
+        from na_envs.leg import inverse_kinematics
+
+        def joints(y):
+            try:
+                return inverse_kinematics(y)[:2]
+            except ValueError:
+                return np.full(2, np.nan)
+        err = _errors(logs, joints)
+        err = err[np.all(np.isfinite(err), axis=1)] if err.size else err
+        names, scale, unit = ("q1", "q2"), 180 / np.pi, ("deg", "deg")
+    stats = _error_stats(err, names, scale)
+    res = summarise(benchmark, seeds_out, args.preset, {"error_statistics": stats})
+    paper = get_benchmark(benchmark).paper_table
+    header = ["error", "ours max", "ours var", "ours mean", "paper max", "paper var", "paper mean", "unit"]
+    rows = [[n, stats.get(n, {}).get("max"), stats.get(n, {}).get("var"), stats.get(n, {}).get("mean"),
+             paper[n]["max"], paper[n]["var"], paper[n]["mean"], u] for n, u in zip(names, unit)]
+    title = ("Table 1 (vehicle): real minus nominal" if benchmark == "vehicle"
+             else "Table 2 (leg): joint-angle error, real minus nominal")
+    text = _write_table(out_dir, title, header, rows)
+    text += "\n\n" + _append_rates(out_dir, res)
+    _figures_vehicle_leg(benchmark, seeds_out, out_dir, args)
+    return res, text
+
+
+def _append_rates(out_dir, res):
+    rows = _rates_rows(res)
+    md = ["| quantity | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in rows]
+    if res["failures"]:
+        md += ["", "Failures: " + "; ".join(f"seed {f['seed']}: {f['reason']}" for f in res["failures"])]
+    with open(out_dir / "table.md", "a") as f:
+        f.write("\n" + "\n".join(md) + "\n")
+    with open(out_dir / "table.csv", "a", newline="") as f:
+        csv.writer(f).writerows(rows)
+    return "\n".join(md)
+
+
+def evaluate_pendulum(args, out_dir):
+    from agents.suite import PENDULUM_DISTURBANCES, PENDULUM_LEVELS, get_benchmark
+
+    per_level, all_seeds, fig_runs = {}, [], {}
+    for level in PENDULUM_LEVELS:
+        outs = []
+        for kind in PENDULUM_DISTURBANCES:
+            o = _run_seeds("pendulum", args, {"w_max": level, "disturbance": kind}, f" w={level} {kind}")
+            for s in o:
+                s["disturbance"] = kind
+            outs += o
+            if o and o[0].get("logs"):
+                fig_runs[f"w_max = {level} ({kind})"] = o[0]["logs"][0]
+        logs = [l for s in outs for l in s.get("logs", [])]
+        err = _errors(logs)
+        stats = _error_stats(err, ("theta", "theta_dot"))
+        eps_theta = float(np.mean([s["report"]["epsilon"][0] for s in outs if "report" in s])) if outs else None
+        per_level[str(level)] = {
+            "summary": summarise("pendulum", outs, args.preset),
+            "theta_error_deg": {k: v * (180 / np.pi) if k != "var" else v * (180 / np.pi) ** 2
+                                for k, v in stats.get("theta", {}).items()},
+            "tube_radius_theta_deg": None if eps_theta is None else eps_theta * 180 / np.pi,
+        }
+        all_seeds += outs
+    res = summarise("pendulum", all_seeds, args.preset, {"levels": per_level})
+    paper = get_benchmark("pendulum").paper_table
+    header = ["w_max", "tube", "ours mean |dtheta| [deg]", "ours var [deg^2]", "ours max [deg]",
+              "paper mean", "paper var", "paper max", "success rate", "tube containment"]
+    rows = []
+    for level in PENDULUM_LEVELS:
+        d, p = per_level[str(level)], paper[str(level)]
+        e = d["theta_error_deg"]
+        rows.append([level, p["tube"], e.get("mean"), e.get("var"), e.get("max"), p["mean"], p["var"],
+                     p["max"], d["summary"]["success_rate"], d["summary"]["tube_containment_rate"]])
+    text = _write_table(out_dir, "Table 3 (pendulum, 0 -> 45 deg): angular error, real minus nominal",
+                        header, rows)
+    text += "\n\n" + _append_rates(out_dir, res)
+    if not args.no_figures and fig_runs:
+        from agents.figures import plot_phase, plot_tube_time
+
+        ag = next((s["_agent"] for s in all_seeds if "_agent" in s), None)
+        target = None
+        if ag is not None:
+            target = (ag.task.target.low[0], ag.task.target.high[0])
+        uniform = {k: v for k, v in fig_runs.items() if "uniform" in k}
+        plot_tube_time(out_dir / "fig17_theta_tube.png", uniform, dt=0.01, target=target)
+        plot_phase(out_dir / "fig18_phase.png", uniform)
+        if ag is not None:
+            _common_figures(ag, all_seeds[0], out_dir, dims=(0, 1), names=("theta", "theta_dot"))
+    return res, text
+
+
+def _common_figures(agent, seed_out, out_dir, dims, names):
+    from agents.figures import plot_loss, plot_partition
+
+    plot_loss(out_dir / "loss.png", agent.loss_history, f"training loss ({agent.task.name})")
+    z0 = np.concatenate([agent.task.initial_state, agent.u_ref])
+    traj = np.array(seed_out["states"][0]) if seed_out.get("states") else None
+    plot_partition(out_dir / "partition.png", agent.complex, agent.labels, z0, dims, traj,
+                   seed_out.get("plan_keys", ()), names,
+                   title=f"{agent.task.name}: cells sliced at the other coordinates of (x0, u_ref)")
+
+
+def _figures_vehicle_leg(benchmark, seeds_out, out_dir, args):
+    if args.no_figures:
+        return
+    s0 = next((s for s in seeds_out if "_agent" in s), None)
+    if s0 is None:
+        return
+    names = ("x [m]", "y [m]") if benchmark == "vehicle" else ("x_e [m]", "z_e [m]")
+    _common_figures(s0["_agent"], s0, out_dir, (0, 1), names)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items() if not str(k).startswith("_")}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    summary = {}
+    for name in args.benchmarks:
+        t0 = time.perf_counter()
+        bdir = out / name
+        bdir.mkdir(parents=True, exist_ok=True)
+        if name == "pendulum":
+            res, text = evaluate_pendulum(args, bdir)
+        else:
+            res, text = evaluate_vehicle_or_leg(name, args, bdir)
+        res["timing"]["total_s"] = time.perf_counter() - t0
+        (bdir / "results.json").write_text(json.dumps(_jsonable(res), indent=2))
+        print(f"\n## {name} ({args.preset}, {args.seeds} seed(s) x {args.episodes} episode(s), "
+              f"{res['timing']['total_s']:.0f} s)\n")
+        print(text)
+        summary[name] = {"success_rate": res["success_rate"], "total_s": res["timing"]["total_s"]}
+    print(f"\nwrote {out}/ in {time.perf_counter() - t_all:.0f} s: " + json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""CellComplex: eager BSP == lazy flood == independent oracles; exact affine maps; neighbours;
+region refinement; volumes; save/load; bad input."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from _nets import random_net, unit_domain  # noqa: E402
+
+from agents.abstraction.network import ReLUNetwork  # noqa: E402
+from agents.abstraction.partition import CellComplex, key_pattern, pattern_key  # noqa: E402
+
+
+def f32_net(d, hidden, seed, target="delta", dt=None):
+    """A random net with float32-exact weights (so regioncam sees the very same net)."""
+    n = random_net(d, hidden, seed=seed, target=target, dt=dt)
+    W = [w.astype(np.float32).astype(float) for w in n.weights]
+    B = [b.astype(np.float32).astype(float) for b in n.biases]
+    return ReLUNetwork(W, B, n.n_state, n.n_input, target, dt=dt)
+
+
+def points_in_cell(cell, n, rng):
+    """Random points of the cell's Chebyshev ball (all strictly inside the cell)."""
+    u = rng.normal(size=(n, cell.centre.size))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    rad = 0.999 * cell.radius * rng.random(n) ** (1 / cell.centre.size)
+    return cell.centre + rad[:, None] * u
+
+
+@pytest.mark.parametrize("hidden", [(12,), (8, 8)])
+def test_2d_counts_match_regioncam(hidden):
+    regioncam = pytest.importorskip("regioncam")
+    for seed in range(3):
+        net = f32_net(2, hidden, seed)
+        cells = CellComplex(net, *unit_domain(2)).enumerate()
+        rc = regioncam.Regioncam(size=1.0)
+        for w, b in zip(net.weights[:-1], net.biases[:-1]):
+            rc.linear(w.T.astype(np.float32), b.astype(np.float32))
+            rc.relu()
+        assert len(cells) == rc.num_faces
+        # 2-D volumes add up exactly to the domain's
+        vol = sum(c.polytope.volume_2d() for c in cells)
+        assert abs(vol - 4.0) < 1e-9
+
+
+@pytest.mark.parametrize("d,hidden", [(3, (10,)), (3, (6, 6)), (4, (9,))])
+def test_eager_equals_flood_and_sampling_oracle(d, hidden):
+    rng = np.random.default_rng(d)
+    net = random_net(d, hidden, seed=d)
+    lo, hi = unit_domain(d)
+    cx = CellComplex(net, lo, hi)
+    eager = {c.key for c in cx.enumerate()}
+    flood = {c.key for c in CellComplex(net, lo, hi).flood()}
+    assert eager == flood
+    Z = lo + (hi - lo) * rng.random((40000, d))
+    sampled = {pattern_key(p) for p in cx.bits_at(Z)}
+    assert sampled <= eager                          # every pattern met by sampling is a cell
+    for key in eager:                                # every cell's centre has its own pattern
+        c = cx.cell(key_pattern(key))
+        assert pattern_key(cx.bits_at(c.centre)) == key
+        assert pattern_key(cx.bits_at(c.interior_point)) == key
+    # Monte Carlo volume: the cells' membership counts partition the samples
+    cells = cx.enumerate()
+    hits = sum(int(np.sum(c.polytope.contains(Z, tol=0.0))) for c in cells)
+    assert abs(hits - Z.shape[0]) <= 0.002 * Z.shape[0]   # boundary points counted twice, measure zero
+
+
+@pytest.mark.parametrize("target", ["next_state", "delta", "acceleration"])
+@pytest.mark.parametrize("hidden", [(8,), (6, 5)])
+def test_affine_equals_forward_inside_every_cell(target, hidden):
+    rng = np.random.default_rng(7)
+    d = 4
+    net = random_net(d, hidden, n_state=2, seed=11, target=target, dt=0.1 if target == "acceleration" else None)
+    cx = CellComplex(net, *unit_domain(d))
+    for cell in cx.enumerate():
+        Z = points_in_cell(cell, 20, rng)
+        pred = Z[:, :2] @ cell.A.T + Z[:, 2:] @ cell.B.T + cell.c
+        assert np.max(np.abs(pred - net.forward(Z))) < 1e-9
+        assert np.all(cell.polytope.contains(Z))
+
+
+def test_neighbours_share_a_facet_and_differ_in_one_bit():
+    net = random_net(3, (10,), seed=4)
+    cx = CellComplex(net, *unit_domain(3))
+    cells = cx.enumerate()
+    n_checked = 0
+    for cell in cells[:40]:
+        for nb in cx.neighbours(cell.pattern):
+            assert np.sum(cell.pattern != nb.pattern) == 1
+            k = int(np.flatnonzero(cell.pattern != nb.pattern)[0])
+            row = int(np.flatnonzero(cell.facet_bits == k)[0])
+            a = cell.polytope.A[row]
+            both = cell.polytope.intersect(nb.polytope.A, nb.polytope.b)
+            idx = int(np.argmax(both.A @ a))                  # the shared hyperplane, cell's side
+            assert np.allclose(both.A[idx], a)
+            # (n-1)-dim facet: Chebyshev radius inside the hyperplane > tol
+            _, r = both.facet_radius(idx)
+            assert r > cx.tol
+            n_checked += 1
+    assert n_checked > 40
+    # walls are marked -1; every row is a wall or a neuron bit
+    assert all(np.all(c.facet_bits >= -1) for c in cells)
+    assert any(np.any(c.facet_bits == -1) for c in cells)
+
+
+def test_region_refinement_cells_inside_or_outside():
+    rng = np.random.default_rng(2)
+    net = random_net(4, (8,), n_state=2, seed=5)
+    lo, hi = unit_domain(4)
+    obstacle = (np.vstack([np.eye(2), -np.eye(2)]), np.array([0.5, 0.4, 0.1, 0.3]))   # [-0.1,0.5]x[-0.3,0.4]
+    target = (np.array([[1.0, 1.0]]), np.array([-0.8]))                               # x + y <= -0.8
+    outside = (np.array([[1.0, 0.0]]), np.array([5.0]))                               # does not cut D
+    cx = CellComplex(net, lo, hi, regions=[obstacle, target, outside])
+    assert cx.n_bits == 8 + 4 + 1 + 1
+    cells = cx.enumerate()
+    assert {c.key for c in cells} == {c.key for c in CellComplex(net, lo, hi, regions=[obstacle, target, outside]).flood()}
+    for cell in cells:
+        Z = points_in_cell(cell, 30, rng)
+        for r, (H, h) in enumerate([obstacle, target, outside]):
+            inside = np.all(Z[:, :2] @ H.T <= h, axis=1)
+            assert np.all(inside == cx.cell_inside_region(cell, r))
+    n_in = sum(cx.cell_inside_region(c, 0) for c in cells)
+    assert 0 < n_in < len(cells)
+    # unrefined complex: footprint-meets labels are a superset of the refined inside labels
+    cx0 = CellComplex(net, lo, hi)
+    meet = cx0.cells_meeting(*obstacle)
+    assert 0 < len(meet) <= len(cx0.enumerate())
+
+
+def test_lazy_queries_cache_and_cell_at():
+    net = random_net(3, (10,), seed=1)
+    cx = CellComplex(net, *unit_domain(3))
+    z = np.array([0.1, -0.2, 0.3])
+    c = cx.cell_at(z)
+    assert c.polytope.contains(z)
+    assert cx.cell(c.pattern) is c and cx.stats["cache_hits"] >= 1
+    assert cx.cell_of(z[:1], z[1:]) is c
+    bad = c.pattern.copy()
+    # an all-ones pattern of a random net is usually empty; either way cell() answers consistently
+    out = cx.cell(np.ones_like(bad))
+    assert out is None or out.radius > cx.tol
+
+
+def test_save_load_roundtrip(tmp_path):
+    net = random_net(3, (8,), seed=3)
+    regions = [(np.array([[1.0]]), np.array([0.2]))]
+    cx = CellComplex(net, *unit_domain(3), regions=regions)
+    keys = {c.key for c in cx.enumerate()}
+    cx.save(tmp_path / "cx.npz")
+    cx2 = CellComplex.load(tmp_path / "cx.npz")
+    assert {c.key for c in cx2.cells()} == keys
+    c = cx2.cells()[0]
+    assert np.allclose(c.A, cx.cell(c.pattern).A)
+    assert cx2.n_bits == cx.n_bits
+
+
+def test_bad_input_raises_value_error():
+    net = random_net(3, (8,), seed=0)
+    with pytest.raises(ValueError, match="inverted"):
+        CellComplex(net, [0, 0, 0], [1, -1, 1])
+    with pytest.raises(ValueError, match="length d=3"):
+        CellComplex(net, [0, 0], [1, 1])
+    cx = CellComplex(net, *unit_domain(3))
+    with pytest.raises(ValueError, match="n_bits=8"):
+        cx.cell(np.zeros(5, dtype=bool))
+    with pytest.raises(ValueError, match="outside the domain"):
+        cx.cell_at([2.0, 0, 0])
+    with pytest.raises(ValueError, match="n_state=1"):
+        CellComplex(net, *unit_domain(3), regions=[(np.ones((1, 3)), np.ones(1))])
+    W = [w.copy() for w in net.weights]
+    W[0][0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        ReLUNetwork(W, net.biases, 1, 2)
