@@ -72,10 +72,17 @@ ZOO_HYPERPARAMETERS = {
             "sde_sample_freq": 4},
 }
 
-#: Environment steps per second of training, measured on the 2-core development machine with
-#: ``torch.set_num_threads(1)`` (``benchmarks/`` style figures; see the report of issue 7).
-#: Filled from ``python -m agents.baselines --measure``; used only to document the budgets.
-MEASURED_STEPS_PER_S = {}
+#: Training environment steps per second, 1 torch thread, nets [64, 64] (SAC/TD3) and PPO with
+#: 4 envs x 256 steps, measured on the shared 2-core development machine at load 5-6 (other
+#: sessions running): "wall" is what we saw, "cpu" is steps per CPU-second of this process, i.e.
+#: the rate on an otherwise idle core. The budgets below are sized on the cpu rates.
+MEASURED_STEPS_PER_S = {
+    "pendulum": {"sac": {"wall": 58.7}, "td3": {"wall": 64.2}, "ppo": {"wall": 262.8}},
+    "vehicle": {"sac": {"wall": 41.0, "cpu": 92.6}, "td3": {"wall": 60.6, "cpu": 203.8},
+                "ppo": {"wall": 151.9, "cpu": 950.1}},
+    "leg": {"sac": {"wall": 12.6, "cpu": 98.3}, "td3": {"wall": 23.6, "cpu": 168.9},
+            "ppo": {"wall": 166.5, "cpu": 937.3}},
+}
 
 #: Per-preset training budgets: total environment steps per algorithm, the learning-curve
 #: settings and hyperparameter overrides on top of the zoo entries.
@@ -88,15 +95,20 @@ BUDGETS = {
                       "td3": {"policy_kwargs": {"net_arch": [64, 64]}},
                       "ppo": {"n_envs": 2, "n_steps": 256}},
     },
-    # what fits ~2 minutes of training per (benchmark, algorithm) on the 2-core machine
+    # ~1 minute of CPU per (benchmark, algorithm) at the measured rates (SAC ~95, TD3 ~180,
+    # PPO ~940 steps/s): 9 runs ~10 CPU-minutes, leaving margin for load and evaluation within
+    # the default run's 30 minutes (abstraction agent ~10 of them)
     "default": {
-        "total_timesteps": {"sac": 6000, "td3": 8000, "ppo": 40_000},
+        "total_timesteps": {"sac": 8000, "td3": 10_000, "ppo": 50_000},
         "curve_every": 2000, "curve_states": 2,
         "overrides": {"sac": {"policy_kwargs": {"net_arch": [64, 64]}},
                       "td3": {"policy_kwargs": {"net_arch": [64, 64]}},
                       "ppo": {"n_envs": 4, "n_steps": 1024}},
     },
-    # the zoo's budgets and nets; wall time estimated in the report (hours for SAC/TD3)
+    # the zoo's nets ([256, 256] SAC: ~22 steps/s wall at load 5, ~3-4x that on an idle core;
+    # TD3 [400, 300] ~17 steps/s wall) and 5x the zoo's Pendulum-v1 steps for SAC/TD3, 10x for
+    # PPO. Estimated wall time on the idle 2-core machine: SAC ~25-30 min, TD3 ~25-30 min,
+    # PPO ~20 min per (benchmark, seed), i.e. ~4 h for 3 benchmarks x 3 algorithms x 1 seed.
     "full": {
         "total_timesteps": {"sac": 100_000, "td3": 100_000, "ppo": 1_000_000},
         "curve_every": 10_000, "curve_states": 4,

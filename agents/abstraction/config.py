@@ -67,6 +67,9 @@ class AgentConfig:
 
 
 _PAPER_TRAINING = dict(train_preset="paper")
+# A stiff error feedback for the upright pendulum: the minimax gain must dominate the model's
+# bias at the (unstable) 45-degree equilibrium, else the hold drifts out of the target.
+_PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
     "vehicle": {
@@ -79,11 +82,12 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     },
     "pendulum": {
         "paper": AgentConfig(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
-                             tracking="target", horizon=20, q_weights=(1.0, 0.01)),
+                             tracking="target", horizon=20, q_weights=(1.0, 0.01), **_PENDULUM_GAIN),
         "default": AgentConfig(samples=1000, hidden=(16,), target="delta", tracking="target",
-                               horizon=20, q_weights=(1.0, 0.01)),
+                               horizon=20, q_weights=(1.0, 0.01), **_PENDULUM_GAIN),
         "quick": AgentConfig(samples=600, hidden=(12,), target="delta", tracking="target",
-                             horizon=15, q_weights=(1.0, 0.01), train_options={"epochs": 200}),
+                             horizon=15, q_weights=(1.0, 0.01), train_options={"epochs": 200},
+                             **_PENDULUM_GAIN),
     },
     "leg": {
         "paper": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",

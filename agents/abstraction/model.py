@@ -13,8 +13,11 @@ the first and last layers.  What the net learns (`target`):
 directly (e.g. accelerations measured by the leg's dataset).
 
 Presets: "paper" = Adam lr 1e-3, batch 64, 200 epochs, no lr decay (the paper's training);
-"default" = Adam lr 1e-2 with cosine decay to 1e-4, batch 256, 600 epochs (measured better on
-the vehicle, see the report in benchmarks/ and the module tests).  Both normalise inputs and outputs.
+"default" = Adam lr 1e-2 with cosine decay to 1e-4, full batch (batch_size=None), 3000 epochs.
+Measured on the vehicle (eq. 53, 1500 uniform samples, 5->25, "delta", max |error| over 20,000
+held-out uniform transitions, [x, y, theta]): paper [0.0263, 0.0121, 0.0294], default
+[0.0210, 0.0113, 0.0120]; rms [0.0029, 0.0019, 0.0040] vs [0.0016, 0.0015, 0.0015].
+Both normalise inputs and outputs (folded into the exported weights).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from .network import ReLUNetwork, TARGETS, output_map_for
 
 PRESETS = {
     "paper": dict(lr=1e-3, batch_size=64, epochs=200, cosine=False, lr_min=1e-3, weight_decay=0.0),
-    "default": dict(lr=1e-2, batch_size=256, epochs=600, cosine=True, lr_min=1e-4, weight_decay=0.0),
+    "default": dict(lr=1e-2, batch_size=None, epochs=3000, cosine=True, lr_min=1e-4, weight_decay=0.0),
 }
 
 
@@ -131,7 +134,8 @@ class ReLUModel:
             layers.append(torch.nn.Linear(width, self.n_out))
             net = torch.nn.Sequential(*layers).double()
             opt = torch.optim.Adam(net.parameters(), lr=o["lr"], weight_decay=o["weight_decay"])
-            epochs, bs, n = int(o["epochs"]), int(o["batch_size"]), zt.shape[0]
+            n = zt.shape[0]
+            epochs, bs = int(o["epochs"]), int(o["batch_size"] or n)
             sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=o["lr_min"])
                      if o["cosine"] else None)
             self.history = {"train": [], "val": []}
@@ -140,7 +144,7 @@ class ReLUModel:
                 from tqdm.auto import tqdm
                 it = tqdm(it, desc="fit", leave=False)
             for _ in it:
-                perm = torch.randperm(n, generator=gen)
+                perm = torch.randperm(n, generator=gen) if bs < n else torch.arange(n)
                 total = 0.0
                 for s in range(0, n, bs):
                     idx = perm[s: s + bs]

@@ -286,6 +286,15 @@ class CellComplex:
         cell = pattern if isinstance(pattern, Cell) else self.cell(pattern)
         if cell is None:
             return []
+        t0, l0 = time.perf_counter(), lp.COUNTER["lps"]
+        lps0, sec0 = self.stats["lps"], self.stats["seconds"]      # nested cell() calls are included once
+        try:
+            return self._neighbours(cell)
+        finally:
+            self.stats["lps"] = lps0 + lp.COUNTER["lps"] - l0
+            self.stats["seconds"] = sec0 + time.perf_counter() - t0
+
+    def _neighbours(self, cell: Cell) -> list[Cell]:
         out, seen = [], set()
         for row, bit in enumerate(cell.facet_bits):
             if bit < 0:

@@ -37,7 +37,9 @@ Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): rol
 sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
 are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
 terminal soft), repeat until the modes agree; then solve once with every step constrained to its
-mode's tightened polytope.  If that fails, shorter prefixes of the sequence are tried
+mode's tightened polytope, and the last predicted state in a mode too (the caller's terminal set,
+else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
+unconstrained.  If that fails, shorter prefixes of the sequence are tried
 (status "short_horizon"), else "infeasible" (the controller then falls back).
 """
 from __future__ import annotations
@@ -602,7 +604,11 @@ class TubeMPC:
                 break
         final = None
         for k in [N] + [k for k in (N // 2, N // 4, 2, 1) if 0 < k < N]:
-            final = self.solve(x0, modes[:k], terminal, x_ref, u_ref, error_set,
+            # Soundness: the last predicted state x_bar_k must also lie in an allowed cell. With no
+            # terminal set of the caller's, it must admit some u with (x_bar_k, u) in the mode the
+            # rollout gave step k (the last step's mode for k = N), tightened like a stage.
+            term = terminal if terminal is not None else terminal_from_mode(modes[min(k, N - 1)])
+            final = self.solve(x0, modes[:k], term, x_ref, u_ref, error_set,
                                cell_constraints=True, terminal_soft=terminal is not None)
             qp_solves += 1; qp_it += final.qp_iterations
             if final.ok:

@@ -1,0 +1,99 @@
+"""The abstraction agent end to end (pendulum, small preset) and its pure helpers."""
+import json
+
+import gymnasium
+import numpy as np
+import pytest
+
+import na_envs  # noqa: F401
+from agents.abstraction.agent import AbstractionAgent, equilibrium_input
+from agents.abstraction.config import AgentConfig, preset
+from agents.abstraction.network import ReLUNetwork
+from agents.evaluation import run_episode
+
+
+def _affine_net(A, B, c):
+    """A one-layer ReLU net that is exactly x+ = A x + B u + c on the region where all neurons are
+    active (pre-activations z + 10 > 0 on the test's domain)."""
+    n, m = B.shape
+    d = n + m
+    W1, b1 = np.eye(d), np.full(d, 10.0)
+    W2 = np.hstack([A, B])
+    b2 = c - W2 @ b1
+    return ReLUNetwork([W1, W2], [b1, b2], n, m, "next_state")
+
+
+def test_equilibrium_input_solves_the_affine_hold():
+    A = np.array([[1.0, 0.01], [0.5, 0.8]])
+    B = np.array([[0.0], [2.0]])
+    c = np.array([0.0, 0.1])
+    net = _affine_net(A, B, c)
+    x_ref = np.array([0.7, 0.0])
+    u, residual = equilibrium_input(net, x_ref, [-1.0], [1.0])
+    # A x + B u + c = x  =>  0.5*0.7 + 2u + 0.1 = 0
+    assert u[0] == pytest.approx(-(0.5 * 0.7 + 0.1) / 2, abs=1e-9)
+    assert residual < 1e-9
+
+
+def test_equilibrium_input_respects_the_input_box():
+    A, B, c = np.eye(1), np.array([[1.0]]), np.array([5.0])
+    u, residual = equilibrium_input(_affine_net(A, B, c), np.zeros(1), [-1.0], [1.0])
+    assert u[0] == pytest.approx(-1.0)
+    assert residual == pytest.approx(4.0)
+
+
+def test_config_round_trip_and_bad_keys():
+    cfg = preset("vehicle", "default", horizon=7)
+    again = AgentConfig.from_dict(json.loads(cfg.to_json()))
+    assert again == cfg and again.horizon == 7
+    with pytest.raises(ValueError, match="nonsense"):
+        AgentConfig.from_dict({"nonsense": 1})
+    with pytest.raises(ValueError, match="bogus"):
+        preset("bogus")
+    with pytest.raises(ValueError, match="huge"):
+        preset("pendulum", "huge")
+
+
+@pytest.fixture(scope="module")
+def pendulum_agent(tmp_path_factory):
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=120)
+    agent = AbstractionAgent(env, preset("pendulum", "quick")).learn(seed=0)
+    path = tmp_path_factory.mktemp("agent")
+    agent.save(path)
+    return env, agent, path
+
+
+def test_agent_reaches_and_holds_the_pendulum_target(pendulum_agent):
+    env, agent, _ = pendulum_agent
+    rec = run_episode(env, agent, seed=3, success_kind="reach_and_hold")
+    log = agent.episode_log()
+    assert rec.reached and rec.final_in_target and not rec.violation
+    assert len(log) == rec.steps
+    # soundness invariant: every real (x, u) lay in the cell its prediction used
+    assert np.mean([s["model_valid"] for s in log]) == 1.0
+    assert all(s["in_tube"] in (True, None) for s in log)
+    assert agent.report["plan"]["exact"]["status"] == "reached"
+
+
+def test_agent_predict_rejects_bad_observations(pendulum_agent):
+    _, agent, _ = pendulum_agent
+    with pytest.raises(ValueError, match="nan"):
+        agent.predict(np.array([np.nan, 0.0]))
+    with pytest.raises(ValueError, match="length 2"):
+        agent.predict(np.zeros(3))
+
+
+def test_agent_save_load_gives_the_same_actions(pendulum_agent):
+    env, agent, path = pendulum_agent
+    again = AbstractionAgent.load(path, env)
+    np.testing.assert_allclose(again.epsilon, agent.epsilon)
+    for x in (np.zeros(2), np.array([0.3, 0.5])):
+        a1, _ = agent.predict(x, episode_start=True)
+        a2, _ = again.predict(x, episode_start=True)
+        np.testing.assert_allclose(a1, a2, atol=1e-9)
+
+
+def test_untrained_agent_says_so():
+    env = gymnasium.make("na_envs/InvertedPendulum-v0")
+    with pytest.raises(ValueError, match="learn"):
+        AbstractionAgent(env).predict(np.zeros(2))

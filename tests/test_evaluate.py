@@ -1,0 +1,63 @@
+"""evaluate.py: bad configuration fails fast; a tiny pendulum run writes the results schema."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+import evaluate
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--benchmark", "moon"], "unknown benchmark"),
+    (["--seeds", "0"], "--seeds must be >= 1"),
+    (["--episodes", "0"], "--episodes must be >= 1"),
+    (["--jobs", "0"], "--jobs must be >= 1"),
+])
+def test_bad_configuration_fails_fast(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        evaluate.parse_args(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_out_that_is_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--out", str(f)])
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_help_explains_every_flag():
+    out = subprocess.run([sys.executable, "evaluate.py", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    for flag in ("--benchmark", "--preset", "--seeds", "--episodes", "--out", "--jobs", "--agent"):
+        assert flag in out
+
+
+REQUIRED = ("benchmark", "preset", "seeds", "episodes", "success_rate", "violation_rate",
+            "tube_containment_rate", "model_validity_rate", "saturation_rate", "samples", "epsilon",
+            "cells", "plan", "timing", "paper", "levels")
+
+
+def test_pendulum_quick_run_writes_the_schema_and_reaches(tmp_path, monkeypatch):
+    # one disturbance level and kind keeps the test short; the full quick preset runs all six
+    import agents.suite as suite
+    monkeypatch.setattr(suite, "PENDULUM_LEVELS", (0.05,))
+    monkeypatch.setattr(suite, "PENDULUM_DISTURBANCES", ("bang_bang",))
+    monkeypatch.setitem(suite.BENCHMARKS, "pendulum", suite.Benchmark(
+        "pendulum", "na_envs/InvertedPendulum-v0", {"max_episode_steps": 120}, "reach_and_hold",
+        suite.PAPER_TABLE_3))
+    assert evaluate.main(["--benchmark", "pendulum", "--preset", "quick", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "pendulum" / "results.json").read_text())
+    for key in REQUIRED:
+        assert key in res, key
+    for key in ("data_s", "train_s", "partition_s", "plan_s", "control_step_ms_median",
+                "control_step_ms_p99", "total_s"):
+        assert key in res["timing"], key
+    assert res["success_rate"] == 1.0
+    assert res["model_validity_rate"] == 1.0
+    assert (tmp_path / "pendulum" / "table.md").read_text().startswith("### Table 3")
+    for fig in ("fig17_theta_tube.png", "fig18_phase.png", "partition.png", "loss.png"):
+        assert (tmp_path / "pendulum" / fig).stat().st_size > 1000, fig
