@@ -113,8 +113,14 @@ def _error_stats(err, names, scale=1.0):
                 "mean": float(np.abs(err[:, i]).mean() * scale)} for i, n in enumerate(names)}
 
 
-def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, env_kwargs=None):
-    """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories)."""
+def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None):
+    """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
+
+    ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
+    disturbance levels and kinds); the agent learns on the first, and before each variant its
+    tube is re-sized for that variant's declared disturbance bound. Default: one variant, the
+    benchmark's own environment.
+    """
     import gymnasium
 
     import na_envs  # noqa: F401  (registers the environments)
@@ -124,25 +130,27 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, env_kwa
     from agents.suite import get_benchmark
 
     bench = get_benchmark(benchmark)
-    kwargs = {**bench.env_kwargs, **(env_kwargs or {})}
-    env = gymnasium.make(bench.env_id, **kwargs)
+    variants = variants or [("", {})]
+    envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
-    agent = AbstractionAgent(env, preset(benchmark, preset_name))
+    agent = AbstractionAgent(envs[0], preset(benchmark, preset_name))
     try:
         agent.learn(seed=seed)
     except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
-        return {"seed": seed, "failed": f"{type(exc).__name__}: {exc}", "episodes": []}
+        return {"seed": seed, "failed": f"{type(exc).__name__}: {exc}", "variants": {}}
     offline_s = time.perf_counter() - t0
-    records = []
-    for k, x0 in enumerate(initial_states(env, episodes, seed)):
-        rec = run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
-                          success_kind=bench.success_kind)
-        records.append(rec)
+    runs = {}
+    for (label, _), env in zip(variants, envs):
+        agent.set_disturbance_bound(env.unwrapped.task.disturbance_bound)
+        records = [run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
+                               success_kind=bench.success_kind)
+                   for k, x0 in enumerate(initial_states(env, episodes, seed))]
+        runs[label] = {"episodes": [r.summary() for r in records], "logs": [r.agent_log for r in records],
+                       "states": [r.states.tolist() for r in records], "epsilon": agent.epsilon.tolist()}
     report = dict(agent.report)
     report["timing"]["offline_s"] = offline_s
     out = {
-        "seed": seed, "report": report, "episodes": [r.summary() for r in records],
-        "logs": [r.agent_log for r in records], "states": [r.states.tolist() for r in records],
+        "seed": seed, "report": report, "variants": runs,
         "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
         "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
         "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else 0,
@@ -153,12 +161,24 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, env_kwa
     return out
 
 
+def _variant(seeds_out, label):
+    """Per-seed results restricted to one variant (episodes, logs, states at the top level)."""
+    out = []
+    for s in seeds_out:
+        v = s.get("variants", {}).get(label)
+        if "failed" in s:
+            out.append(s)
+        elif v is not None:
+            out.append({**s, **v})
+    return out
+
+
 # --------------------------------------------------------------------------- aggregation
 def summarise(benchmark, seeds_out, preset_name, extra=None):
     from agents.suite import get_benchmark
 
     bench = get_benchmark(benchmark)
-    eps = [e for s in seeds_out for e in s["episodes"]]
+    eps = [e for s in seeds_out for e in s.get("episodes", [])]
     logs = [l for s in seeds_out for l in s.get("logs", [])]
     failures = [{"seed": s["seed"], "reason": s["failed"]} for s in seeds_out if "failed" in s]
     ok = [s for s in seeds_out if "failed" not in s]
@@ -226,7 +246,7 @@ def _rates_rows(res):
 
 
 # --------------------------------------------------------------------------- benchmarks
-def _run_seeds(benchmark, args, env_kwargs=None, tag=""):
+def _run_seeds(benchmark, args, variants=None):
     from joblib import Parallel, delayed
 
     from tqdm.auto import tqdm
@@ -234,17 +254,17 @@ def _run_seeds(benchmark, args, env_kwargs=None, tag=""):
     seeds = range(args.seeds)
     if args.jobs > 1:
         outs = Parallel(n_jobs=args.jobs)(
-            delayed(run_seed)(benchmark, args.preset, s, args.episodes, env_kwargs) for s in seeds)
+            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants) for s in seeds)
     else:
-        outs = [run_seed(benchmark, args.preset, s, args.episodes, env_kwargs)
-                for s in tqdm(seeds, desc=f"{benchmark}{tag}", leave=False)]
+        outs = [run_seed(benchmark, args.preset, s, args.episodes, variants)
+                for s in tqdm(seeds, desc=benchmark, leave=False)]
     return outs
 
 
 def evaluate_vehicle_or_leg(benchmark, args, out_dir):
     from agents.suite import get_benchmark
 
-    seeds_out = _run_seeds(benchmark, args)
+    seeds_out = _variant(_run_seeds(benchmark, args), "")
     logs = [l for s in seeds_out for l in s.get("logs", [])]
     if benchmark == "vehicle":
         names, err, scale, unit = ("dx", "dy", "dtheta"), _errors(logs), 1.0, ("m", "m", "rad")
@@ -288,20 +308,21 @@ def _append_rates(out_dir, res):
 def evaluate_pendulum(args, out_dir):
     from agents.suite import PENDULUM_DISTURBANCES, PENDULUM_LEVELS, get_benchmark
 
+    variants = [(f"{level}/{kind}", {"w_max": level, "disturbance": kind})
+                for level in PENDULUM_LEVELS for kind in PENDULUM_DISTURBANCES]
+    seeds_out = _run_seeds("pendulum", args, variants)
     per_level, all_seeds, fig_runs = {}, [], {}
     for level in PENDULUM_LEVELS:
         outs = []
         for kind in PENDULUM_DISTURBANCES:
-            o = _run_seeds("pendulum", args, {"w_max": level, "disturbance": kind}, f" w={level} {kind}")
-            for s in o:
-                s["disturbance"] = kind
+            o = _variant(seeds_out, f"{level}/{kind}")
             outs += o
             if o and o[0].get("logs"):
                 fig_runs[f"w_max = {level} ({kind})"] = o[0]["logs"][0]
         logs = [l for s in outs for l in s.get("logs", [])]
         err = _errors(logs)
         stats = _error_stats(err, ("theta", "theta_dot"))
-        eps_theta = float(np.mean([s["report"]["epsilon"][0] for s in outs if "report" in s])) if outs else None
+        eps_theta = float(np.mean([s["epsilon"][0] for s in outs if "epsilon" in s])) if outs else None
         per_level[str(level)] = {
             "summary": summarise("pendulum", outs, args.preset),
             "theta_error_deg": {k: v * (180 / np.pi) if k != "var" else v * (180 / np.pi) ** 2

@@ -287,6 +287,28 @@ class BaselineAgent:
                                            episode_start=episode_start, deterministic=deterministic)
         return self.scaling.to_env_action(action), state
 
+    def save(self, directory) -> None:
+        """``directory/model.zip`` (SB3 zip) and ``directory/baseline.json`` (info, scaling)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        self.model.save(str(d / "model.zip"))
+        (d / "baseline.json").write_text(json.dumps(
+            {"info": self.info, "scaling": {k: getattr(self.scaling, k).tolist() for k in
+                                            ("obs_low", "obs_high", "act_low", "act_high")}},
+            indent=2, sort_keys=True, default=str))
+
+    @classmethod
+    def load(cls, directory) -> "BaselineAgent":
+        """The agent written by :meth:`save`."""
+        d = Path(directory)
+        meta = json.loads((d / "baseline.json").read_text())
+        algo = meta["info"]["config"]["algo"]
+        model = _algo_class(algo).load(str(d / "model.zip"), device="cpu")
+        scaling = TaskScaling.__new__(TaskScaling)
+        for k, v in meta["scaling"].items():
+            setattr(scaling, k, np.asarray(v, float))
+        return cls(model, scaling, meta["info"])
+
     @classmethod
     def train(cls, benchmark_name_or_env_id, algo, budget_or_config="default", seed=0,
               cache_dir=None, progress=False) -> "BaselineAgent":

@@ -138,7 +138,7 @@ def _display(row: dict) -> list[str]:
     cells = []
     for key in HEADERS:
         if key == "return":
-            cells.append(f"{_fmt(row['return_mean'], 2)} ± {_fmt(row['return_std'], 2)}")
+            cells.append(f"{row['return_mean']:.2f} ± {row['return_std']:.2f}")
         elif key in ("offline_s",):
             cells.append(_fmt(row[key], 1))
         else:

@@ -63,21 +63,22 @@ def naive_bsp(net, lower, upper, tol=1e-7):
     return {pattern_key(bits) for _, _, bits in nodes}, n_lp
 
 
-def lazy_timing(net, lower, upper, n_cells=200, seed=0):
-    """Fresh complex: cell_at random points, then neighbours (essential rows) until n_cells."""
+def lazy_timing(net, lower, upper, n_queries=100, seed=0):
+    """Fresh complex; one query = cell_at(random z) + that cell's essential rows + all its
+    neighbours (each built with its Chebyshev ball): the planner's unit of work."""
     rng = np.random.default_rng(seed)
     cx = CellComplex(net, lower, upper)
     l0 = lp.COUNTER["lps"]
     t0 = time.perf_counter()
-    done = 0
-    while done < n_cells:
+    n_nb = 0
+    for _ in range(n_queries):
         z = lower + (upper - lower) * rng.random(lower.size)
-        c = cx.cell_at(z)
-        cx.neighbours(c)
-        done = len(cx.cells())
+        n_nb += len(cx.neighbours(cx.cell_at(z)))
     dt = time.perf_counter() - t0
-    return dict(lazy_cells=done, lazy_seconds=round(dt, 4), lazy_ms_per_cell=round(1e3 * dt / done, 3),
-                lazy_lps=lp.COUNTER["lps"] - l0)
+    return dict(lazy_queries=n_queries, lazy_ms_per_query=round(1e3 * dt / n_queries, 3),
+                lazy_ms_per_cell_built=round(1e3 * dt / max(len(cx.cells()), 1), 3),
+                lazy_mean_neighbours=round(n_nb / n_queries, 2), lazy_cells_built=len(cx.cells()),
+                lazy_lps_per_query=round((lp.COUNTER["lps"] - l0) / n_queries, 2))
 
 
 def run(name, net, lower, upper, naive, eager=True):

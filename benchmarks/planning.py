@@ -17,7 +17,8 @@ cost) with n_max = 1 (facet neighbours) and n_max = 2 over the facet walk (exact
 layer, multi-bit moves only through free cells); ``--flips2`` adds A* over all flips (BCO's graph,
 which may cut a barrier's corner; slow). One A* run uses the joint-space distance instead.
 Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (and
-the part spent inside the complex) and the gap to the exact optimum of the same n_max and cost.
+the part spent in complex.cell(), which leaves out the facet LPs of complex.neighbours) and the gap
+to the exact optimum of the same n_max and cost.
 """
 from __future__ import annotations
 
@@ -95,7 +96,7 @@ def run(name, fn, make_complex, task, n_max, joint=False, **kw):
             "path_cost": plan.total_cost if math.isfinite(plan.total_cost) else None,
             "cells_on_path": len(plan.keys), "expanded": plan.expanded,
             "cost_evaluations": plan.cost_evaluations, "lps": plan.lps, "seconds": round(wall, 4),
-            "complex_seconds": round(cx.stats.get("seconds", 0.0) - c0, 4),
+            "complex_cell_seconds": round(cx.stats.get("seconds", 0.0) - c0, 4),
             "reason": plan.reason}
 
 
@@ -175,7 +176,7 @@ def main(argv=None) -> int:
         for r in runs:
             print(f"{r['planner']:>16} n_max={r['n_max']} {r['cost']} {r['status']:>16} cost={r['path_cost']} "
                   f"gap={r.get('gap')} path={r['cells_on_path']} exp={r['expanded']} "
-                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s (complex {r['complex_seconds']}s)")
+                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s (cell() {r['complex_cell_seconds']}s)")
     return 0
 
 

@@ -48,7 +48,7 @@ def check_vector(value, size: int, name: str) -> np.ndarray:
 
 def build_task(name: str, *, state_low, state_high, action_low, action_high, dt: float,
                initial_state, target, obstacles=(), initial_box=None,
-               state_names=(), action_names=()) -> Task:
+               state_names=(), action_names=(), disturbance_bound=None) -> Task:
     """A :class:`Task` from user-level specifications (regions through :func:`as_region`)."""
     state_low = np.asarray(state_low, dtype=np.float64)
     state_high = np.asarray(state_high, dtype=np.float64)
@@ -66,7 +66,8 @@ def build_task(name: str, *, state_low, state_high, action_low, action_high, dt:
         initial_state=initial_state, initial_box=box,
         target=as_region(target, state_low, state_high, "target"),
         obstacles=tuple(as_region(o, state_low, state_high, f"obstacle {i}") for i, o in enumerate(obstacles)),
-        state_names=tuple(state_names), action_names=tuple(action_names))
+        state_names=tuple(state_names), action_names=tuple(action_names),
+        disturbance_bound=disturbance_bound)
 
 
 class NAEnv(gym.Env):

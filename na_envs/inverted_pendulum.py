@@ -85,13 +85,20 @@ class InvertedPendulumEnv(NAEnv):
             "inverted_pendulum", state_low=STATE_LOW, state_high=STATE_HIGH, action_low=[-1.0],
             action_high=[1.0], dt=self.frame_skip * H, initial_state=initial_state, target=target,
             obstacles=obstacles, initial_box=initial_box, state_names=("theta", "theta_dot"),
-            action_names=("u",))
+            action_names=("u",), disturbance_bound=self.disturbance_step_bound())
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / task.dt))}
         super().__init__(task, render_mode=render_mode, terminate_on_success=terminate_on_success,
                          terminate_on_violation=terminate_on_violation,
                          success_reward=success_reward, violation_penalty=violation_penalty)
         self._state = self._check_state(task.initial_state, "initial_state")
         self._sign = 1.0
+
+    def disturbance_step_bound(self) -> np.ndarray:
+        """How far |w| <= w_max can move one control step (frame_skip semi-implicit sub-steps of
+        h): |d theta_dot| <= w_max F h and |d theta| <= w_max h^2 F (F + 1) / 2. Declared in
+        ``task.disturbance_bound`` (the disturbance level is task data; the dynamics are not)."""
+        F, w = self.frame_skip, self.w_max
+        return np.array([w * H * H * F * (F + 1) / 2, w * F * H])
 
     def _set_state(self, x):
         self._state = np.array(x, dtype=np.float64)

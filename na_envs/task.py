@@ -125,6 +125,9 @@ class Task:
     obstacles: tuple[Region, ...] = ()
     state_names: tuple[str, ...] = field(default=())
     action_names: tuple[str, ...] = field(default=())
+    # Declared bound on the additive disturbance's effect on one control step, per state dim
+    # (|x+ - f(x, u)| <= disturbance_bound componentwise), or None when the task has none.
+    disturbance_bound: np.ndarray | None = None
 
     def __post_init__(self):
         for name, ndim in (("state_low", 1), ("state_high", 1), ("action_low", 1),
@@ -141,6 +144,11 @@ class Task:
         for region in (self.target, self.initial_box, *self.obstacles):
             if region is not None and region.dim != n:
                 raise ValueError(f"Task {self.name!r}: region {region} is not over all {n} states")
+        if self.disturbance_bound is not None:
+            bound = _frozen_array(self.disturbance_bound, f"Task.disturbance_bound", 1)
+            if bound.shape != (n,) or np.any(bound < 0):
+                raise ValueError(f"Task {self.name!r}: disturbance_bound must be {n} numbers >= 0, got {bound}")
+            object.__setattr__(self, "disturbance_bound", bound)
         if self.state_names and len(self.state_names) != n:
             raise ValueError(f"Task {self.name!r}: {len(self.state_names)} state names for {n} states")
         if self.action_names and len(self.action_names) != m:

@@ -77,6 +77,12 @@ def test_cached_model_is_reused_and_changed_config_retrains(tmp_path):
     assert np.allclose(model.predict(obs, deterministic=True)[0],
                        model2.predict(obs, deterministic=True)[0])
 
+    agent = B.BaselineAgent(model, B.TaskScaling(gym.make("na_envs/InvertedPendulum-v0").unwrapped.task), info)
+    agent.save(tmp_path / "saved")
+    back = B.BaselineAgent.load(tmp_path / "saved")
+    assert back.samples == agent.samples and back.offline_seconds == agent.offline_seconds
+    assert np.allclose(back.predict(obs)[0], agent.predict(obs)[0])
+
     changed = tiny_config("pendulum", "sac", steps=120, curve_every=60, learning_rate=5e-4)
     assert changed.hash != cfg.hash
     _, info3 = B.train_baseline("pendulum", "sac", changed, 0, tmp_path)

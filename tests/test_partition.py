@@ -130,6 +130,29 @@ def test_region_refinement_cells_inside_or_outside():
     assert 0 < len(meet) <= len(cx0.enumerate())
 
 
+@pytest.mark.parametrize("case", ["shared_faces", "zero_bias_deep"])
+def test_degenerate_arrangements(case):
+    """Faces on domain walls, duplicated and shared region faces; hyperplanes all through one point."""
+    d = 4 if case == "shared_faces" else 3
+    lo, hi = unit_domain(d)
+    regions = None
+    if case == "shared_faces":
+        net = random_net(4, (10,), n_state=2, seed=9)
+        H = np.vstack([np.eye(2), -np.eye(2)])
+        regions = [(H, np.array([1.0, 0.5, 0.0, 0.5])), (H, np.array([0.0, 0.5, 1.0, 0.5])),
+                   (H, np.array([0.5, 0.5, 0.5, 0.5])), (np.array([[1.0, 0], [1.0, 0]]), np.array([0.2, 0.2]))]
+    else:
+        n = random_net(3, (5, 5), seed=2)
+        net = ReLUNetwork(n.weights, [np.zeros(5), np.zeros(5), n.biases[-1]], n.n_state, n.n_input)
+    cx = CellComplex(net, lo, hi, regions=regions)
+    eager = {c.key for c in cx.enumerate()}
+    assert eager == {c.key for c in CellComplex(net, lo, hi, regions=regions).flood()}
+    Z = lo + (hi - lo) * np.random.default_rng(0).random((30000, d))
+    assert {pattern_key(p) for p in cx.bits_at(Z)} <= eager
+    for key in eager:
+        assert pattern_key(cx.bits_at(cx.cell(key_pattern(key)).centre)) == key
+
+
 def test_lazy_queries_cache_and_cell_at():
     net = random_net(3, (10,), seed=1)
     cx = CellComplex(net, *unit_domain(3))

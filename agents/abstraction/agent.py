@@ -153,10 +153,33 @@ class AbstractionAgent:
         upper = np.concatenate([task.state_high, task.action_high])
         self.complex = CellComplex(self.network, lower, upper,
                                    regions=regions if cfg.refine_regions else None)
+        net = self.network
+        self._hidden = list(zip(net.weights[:-1], net.biases[:-1]))
+        S, s0 = self.complex.bit_hyperplanes(np.zeros(self.complex.n_bits, bool))
+        self._faces = (S[net.n_neurons:], s0[net.n_neurons:])   # region faces: pattern-independent
+        self._cell_by_bits: dict = {}
         self.x_goal = self._target_centre()
         self.u_ref, self.u_ref_residual = equilibrium_input(self.network, self.x_goal,
                                                             task.action_low, task.action_high)
         self.labels = label_cells(self.complex, task, initial_input=self.u_ref)
+        self._gains: dict = {}          # per neuron pattern; kept when the tube is re-sized
+        self._build_controller()
+
+    def set_disturbance_bound(self, bound) -> None:
+        """Re-size the tube for another disturbance level (Table 3's small/medium/large tubes):
+        eps = safety_factor x held-out max error + ``bound``; the cells and the plan are kept."""
+        bound = np.zeros(self.task.n_state) if bound is None else np.asarray(bound, float)
+        if bound.shape != (self.task.n_state,) or np.any(bound < 0) or not np.all(np.isfinite(bound)):
+            raise ValueError(f"disturbance bound must be {self.task.n_state} finite numbers >= 0, got {bound}")
+        err = np.asarray(self.report["error_heldout"]["max"], float)
+        self.epsilon = self.config.safety_factor * err + bound
+        self.report["epsilon"], self.report["disturbance_bound"] = self.epsilon.tolist(), bound.tolist()
+        self._build_controller()
+
+    def _build_controller(self):
+        """Weights, per-cell minimax gains, the tube-MPC and the hybrid controller for eps."""
+        cfg, task = self.config, self.task
+        n, m = task.n_state, task.n_action
         x_range = np.asarray(task.state_high, float) - np.asarray(task.state_low, float)
         u_range = np.asarray(task.action_high, float) - np.asarray(task.action_low, float)
         q = np.asarray(cfg.q_weights or np.ones(n), float)
@@ -165,7 +188,6 @@ class AbstractionAgent:
         self.R = np.diag(r / u_range ** 2) * 1e-2
         Qg = np.diag(cfg.gain_q) if cfg.gain_q else self.Q
         Rg = np.diag(cfg.gain_r) if cfg.gain_r else self.R
-        self._gains: dict = {}
 
         def gain(mode):
             key = mode.key[: self.network.n_neurons]      # the affine map depends on neuron bits only
@@ -186,7 +208,7 @@ class AbstractionAgent:
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
             raise ValueError(f"unknown edge_cost {cfg.edge_cost!r}; expected 'geometric' or 'qp'")
-        obstacle_bits = [self.complex.region_bits[i] for i in range(1, len(regions))] \
+        obstacle_bits = [self.complex.region_bits[i] for i in range(1, 1 + len(task.obstacles))] \
             if cfg.refine_regions else []
         self._obstacle_bits = np.concatenate(obstacle_bits).astype(int) if obstacle_bits \
             else np.zeros(0, int)
@@ -273,10 +295,28 @@ class AbstractionAgent:
 
     # ------------------------------------------------------------------ online
     def _locate(self, z):
-        try:
-            return self.complex.cell_at(np.clip(z, self.complex.lower, self.complex.upper))
-        except ValueError:
-            return None
+        """The cell holding z (clipped to D): the hot path of the mode-sequence rollouts.
+
+        The pattern is computed directly from the weights and the region faces and looked up in a
+        dict keyed by its bytes; ``CellComplex.cell_at`` is asked only for a pattern not seen yet
+        (it also resolves points on a boundary between cells).
+        """
+        z = np.minimum(np.maximum(z, self.complex.lower), self.complex.upper)
+        o, bits = z, []
+        for W, b in self._hidden:
+            y = W @ o + b
+            bits.append(y >= 0.0)
+            o = np.maximum(y, 0.0)
+        bits.append(self._faces[0] @ z + self._faces[1] >= 0.0)
+        key = np.concatenate(bits).tobytes()
+        cell = self._cell_by_bits.get(key)
+        if cell is None:
+            try:
+                cell = self.complex.cell_at(z)
+            except (ValueError, RuntimeError):
+                return None
+            self._cell_by_bits[key] = cell
+        return cell
 
     def _allowed(self, cell) -> bool:
         return not self.labels.is_barrier(cell)
@@ -288,7 +328,7 @@ class AbstractionAgent:
         x = np.asarray(obs, float).ravel()
         if x.size != self.task.n_state or not np.all(np.isfinite(x)):
             raise ValueError(f"observation must be a finite vector of length {self.task.n_state}, got {obs!r}")
-        if self._controller.x_bar is None or (episode_start is not None and bool(np.any(episode_start))):
+        if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             self._controller.reset()
             self._log = []
             self.replans = 0

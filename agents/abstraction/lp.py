@@ -119,7 +119,10 @@ def chebyshev_form(A, b, r_max: float = 1e6) -> tuple[np.ndarray, np.ndarray]:
     Ac[:-1, d] = np.linalg.norm(A, axis=1)
     Ac[-1, :d] = 0.0
     Ac[-1, d] = 1.0
-    return Ac, np.r_[np.asarray(b, dtype=float), r_max]
+    bc = np.empty(A.shape[0] + 1)
+    bc[:-1] = b
+    bc[-1] = r_max
+    return Ac, bc
 
 
 def chebyshev_ball_form(Ac: np.ndarray, bc: np.ndarray) -> tuple[np.ndarray | None, float]:
@@ -128,7 +131,8 @@ def chebyshev_ball_form(Ac: np.ndarray, bc: np.ndarray) -> tuple[np.ndarray | No
     k, m = Ac.shape[1], Ac.shape[0]
     c = _C_CACHE.get(k)
     if c is None:
-        c = _C_CACHE[k] = np.r_[np.zeros(k - 1), -1.0]
+        c = _C_CACHE[k] = np.zeros(k)
+        c[-1] = -1.0
     lo = _LO_CACHE.get(m)
     if lo is None:
         lo = _LO_CACHE[m] = np.full(m, -_BIG)
@@ -139,3 +143,30 @@ def chebyshev_ball_form(Ac: np.ndarray, bc: np.ndarray) -> tuple[np.ndarray | No
         return None, -np.inf
     COUNTER["lps"] -= 1
     return chebyshev_ball(Ac[:-1, :-1], bc[:-1], r_max=bc[-1], backend="highs", norms=Ac[:-1, -1])
+
+
+def chebyshev_ball_eq(A, b, norms, a_eq, b_eq, r_max: float = 1e6) -> tuple[np.ndarray | None, float]:
+    """Chebyshev ball inside the hyperplane a_eq z = b_eq: max r s.t. A z + norms r <= b
+    (norms: the rows' norms projected onto the hyperplane).  DAQP directly (hot path)."""
+    COUNTER["lps"] += 1
+    A = np.asarray(A, dtype=float)
+    m, d = A.shape
+    Ac = np.empty((m + 2, d + 1))
+    Ac[:m, :d] = A
+    Ac[:m, d] = norms
+    Ac[m, :d] = 0.0
+    Ac[m, d] = 1.0
+    Ac[m + 1, :d] = a_eq
+    Ac[m + 1, d] = 0.0
+    bu = np.empty(m + 2); bu[:m] = b; bu[m] = r_max; bu[m + 1] = b_eq
+    bl = np.full(m + 2, -_BIG); bl[m + 1] = b_eq
+    sense = np.zeros(m + 2, dtype=np.int32); sense[m + 1] = 5
+    c = np.zeros(d + 1); c[d] = -1.0
+    x, _, flag, _ = daqp.solve(None, c, Ac, bu, bl, sense)
+    if flag == 1 or flag == 2:
+        return np.asarray(x[:d]), float(x[d])
+    if flag == -1:
+        return None, -np.inf
+    COUNTER["lps"] -= 1
+    return chebyshev_ball(A, b, Aeq=np.asarray(a_eq, float)[None, :], beq=[b_eq], r_max=r_max,
+                          backend="highs", norms=norms)

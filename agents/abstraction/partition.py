@@ -192,12 +192,15 @@ class CellComplex:
         self.stats = {"lps": 0, "seconds": 0.0, "cells_built": 0, "cache_hits": 0, "empty": 0}
         wall_A = np.vstack([np.eye(d), -np.eye(d)])
         self._walls = (wall_A, np.r_[upper, -lower])
+        self._row_bits = np.r_[np.full(2 * d, -1), np.arange(self.n_bits)]
 
     # ------------------------------------------------------------------ bits and hyperplanes
     def bit_hyperplanes(self, pattern) -> tuple[np.ndarray, np.ndarray]:
         """(S, s0): bit k of a point z of this pattern's cell is [S_k z + s0_k >= 0]."""
         G, g = self.network.preactivation_affine(pattern)
-        return np.vstack([G, self._R]), np.r_[g, self._r0]
+        if self._R.shape[0] == 0:
+            return G, g
+        return np.vstack([G, self._R]), np.concatenate([g, self._r0])
 
     def bits_at(self, z) -> np.ndarray:
         """Pattern (neurons then region faces) of point(s) z."""
@@ -225,9 +228,12 @@ class CellComplex:
         S, s0 = self.bit_hyperplanes(p)
         sign = np.where(p, -1.0, 1.0)
         A = np.vstack([self._walls[0], sign[:, None] * S])
-        b = np.r_[self._walls[1], -sign * s0]
-        bits = np.r_[np.full(2 * self.dim, -1), np.arange(self.n_bits)]
+        b = np.concatenate([self._walls[1], -sign * s0])
+        bits = self._row_bits
         An, bn, src, infeasible = normalise_rows(A, b)
+        # a bit whose hyperplane is constant (dead earlier layer) is 1 iff its constant is >= 0
+        const = np.linalg.norm(S, axis=1) <= 1e-12
+        infeasible |= bool(np.any(p[const] != (s0[const] >= 0)))
         return HPolytope(An, bn, normalised=True, infeasible=infeasible), bits[src]
 
     # ------------------------------------------------------------------ lazy queries
@@ -662,10 +668,12 @@ def _edge_pairs(Mp, Mq, gp, gq, d):
 
 
 def _pairs_by_group(gp: np.ndarray, gq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All index pairs (i, j) with gp[i] == gq[j]; gp and gq sorted ascending."""
+    """All index pairs (i, j) with gp[i] == gq[j] (any order of gp, gq)."""
     if gp.size == 0 or gq.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    groups = np.union1d(gp, gq)
+    op, oq = np.argsort(gp, kind="stable"), np.argsort(gq, kind="stable")
+    gp, gq = gp[op], gq[oq]
+    groups = np.intersect1d(gp, gq)
     p_start = np.searchsorted(gp, groups); p_cnt = np.searchsorted(gp, groups, side="right") - p_start
     q_start = np.searchsorted(gq, groups); q_cnt = np.searchsorted(gq, groups, side="right") - q_start
     n_pair = p_cnt * q_cnt
@@ -675,7 +683,7 @@ def _pairs_by_group(gp: np.ndarray, gq: np.ndarray) -> tuple[np.ndarray, np.ndar
     g = np.repeat(np.arange(groups.size), n_pair)
     off = np.arange(total) - np.repeat(np.cumsum(n_pair) - n_pair, n_pair)
     qc = q_cnt[g]
-    return p_start[g] + off // qc, q_start[g] + off % qc
+    return op[p_start[g] + off // qc], oq[q_start[g] + off % qc]
 
 
 def _add_row(rows, a, beta, side):

@@ -99,7 +99,8 @@ def _lps(complex_: Any) -> int:
 
 # --------------------------------------------------------------------------- candidates
 def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips",
-                    through: Callable[[Any], bool] | None = None) -> Iterator[Any]:
+                    through: Callable[[Any], bool] | None = None,
+                    memo: dict | None = None) -> Iterator[Any]:
     """Non-empty cells S_n with 1 <= |S_m xor S_n| <= n_max from ``cell`` = S_m (see module doc).
 
     Yielded in order of the number of flipped bits, each cell once. Barrier filtering is left to
@@ -107,6 +108,7 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
     continue from cells where it is False, so a multi-bit move is offered only if a chain of
     adjacent admissible cells realises it (pass "not a barrier" to forbid cutting an obstacle's
     corner; ``"flips"`` mode, as Alg. 1, cannot tell and may jump across barrier cells).
+    ``memo``: a dict the caller keeps for one search, caching ``complex.neighbours`` per key.
     """
     if not isinstance(n_max, (int, np.integer)) or n_max < 1:
         raise ValueError(f"n_max must be an int >= 1, got {n_max!r}")
@@ -128,7 +130,12 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
     for level in range(1, n_max + 1):
         nxt = []
         for c in frontier:
-            for nb in complex_.neighbours(c.pattern):
+            nbs = None if memo is None else memo.get(c.key)
+            if nbs is None:
+                nbs = complex_.neighbours(c.pattern)
+                if memo is not None:
+                    memo[c.key] = nbs
+            for nb in nbs:
                 if nb.key in seen:
                     continue
                 d = int(np.count_nonzero(np.asarray(nb.pattern, dtype=bool) ^ base))
@@ -279,6 +286,7 @@ def bco_plan(
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
     free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
+    memo: dict = {}
     current = resolve_cell(complex_, start)
     _check_start(current, is_barrier)
     cells, edge_costs = [current], []
@@ -300,7 +308,7 @@ def bco_plan(
         expanded += 1
         best, best_q, best_c = None, math.inf, math.inf
         n_seen = n_visited = n_barrier = n_inf = 0
-        for nb in candidate_cells(complex_, current, n_max, candidates, free):
+        for nb in candidate_cells(complex_, current, n_max, candidates, free, memo):
             n_seen += 1
             if nb.key in visited:
                 n_visited += 1
@@ -364,6 +372,7 @@ def shortest_path(
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
     free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
+    memo: dict = {}
     start_cell = resolve_cell(complex_, start)
     _check_start(start_cell, is_barrier)
     h = (lambda c: 0.0) if heuristic is None else (lambda c: float(heuristic(c)))
@@ -402,7 +411,7 @@ def shortest_path(
                                    f"no target within max_expansions={max_expansions}",
                                    expanded=expanded, method=method, n_max=n_max, cells=[start_cell]))
         expanded += 1
-        for nb in candidate_cells(complex_, cell, n_max, mode, free):
+        for nb in candidate_cells(complex_, cell, n_max, mode, free, memo):
             if nb.key in closed or is_barrier(nb):
                 continue
             c = meter(cell, nb)
@@ -501,6 +510,7 @@ def cost_to_go(
     is_target = as_predicate(targets, "targets")
     is_barrier = as_predicate(barrier, "barrier")
     free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
+    memo: dict = {}
     allowed = None if within is None else set(within)
     if seeds is None:
         if allowed is None:
@@ -536,7 +546,7 @@ def cost_to_go(
             break
         expanded += 1
         cell = cells[key]
-        for pred in candidate_cells(complex_, cell, n_max, mode, free):
+        for pred in candidate_cells(complex_, cell, n_max, mode, free, memo):
             if pred.key in value or is_barrier(pred) or (allowed is not None and pred.key not in allowed):
                 continue
             c = meter(pred, cell)  # the edge pred -> cell, in the forward direction

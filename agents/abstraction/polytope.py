@@ -33,11 +33,19 @@ def normalise_rows(A, b) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     keep = np.flatnonzero(~const & np.isfinite(b))          # b = +inf rows are always satisfied
     infeasible |= bool(np.any(b[~const] == -np.inf))
     An, bn = A[keep] / nrm[keep, None], b[keep] / nrm[keep]
-    if An.shape[0] > 1:
+    m = An.shape[0]
+    if 1 < m <= 400:
+        # duplicates: unit normals with a.a' ~ 1; keep the tightest (first on ties)
+        dup = (An @ An.T) > 1.0 - 1e-14
+        idx = np.arange(m)
+        beats = dup & ((bn[None, :] < bn[:, None]) | ((bn[None, :] == bn[:, None]) & (idx[None, :] < idx[:, None])))
+        sel = ~beats.any(axis=1)
+        An, bn, keep = An[sel], bn[sel], keep[sel]
+    elif m > 400:
         rounded = np.round(An, DUP_DECIMALS) + 0.0
-        order = np.lexsort(np.c_[bn, rounded].T[::-1])      # group equal normals, tightest b first
+        order = np.lexsort(np.column_stack([bn, rounded]).T[::-1])     # equal normals, tightest b first
         r = rounded[order]
-        first = np.r_[True, np.any(r[1:] != r[:-1], axis=1)]
+        first = np.concatenate([[True], np.any(r[1:] != r[:-1], axis=1)])
         sel = np.sort(order[first])
         An, bn, keep = An[sel], bn[sel], keep[sel]
     return An, bn, keep, infeasible
@@ -85,8 +93,10 @@ class HPolytope:
         if self._ball is None:
             if self._infeasible:
                 self._ball = (None, -np.inf)
+            elif self.n_rows == 0:
+                self._ball = (np.zeros(self.dim), np.inf)
             else:
-                self._ball = lp.chebyshev_ball(self.A, self.b)
+                self._ball = lp.chebyshev_ball_form(*lp.chebyshev_form(self.A, self.b))
         return self._ball
 
     def is_empty(self, tol: float = 1e-7) -> bool:
@@ -137,7 +147,7 @@ class HPolytope:
         others = np.delete(np.arange(self.n_rows), i)
         Ao, bo = self.A[others], self.b[others]
         proj = np.linalg.norm(Ao - np.outer(Ao @ a, a), axis=1)
-        return lp.chebyshev_ball(Ao, bo, Aeq=a[None, :], beq=[self.b[i]], norms=proj)
+        return lp.chebyshev_ball_eq(Ao, bo, proj, a, self.b[i])
 
     def facets(self, tol: float = 1e-7):
         """(indices, points, radii) of the essential rows, each with a point of its facet's relative

@@ -283,7 +283,7 @@ class TubeMPC:
         return None
 
     # ------------------------------------------------------------ condensed QP
-    def _build(self, modes, terminal, cell_constraints, soft, x_ref, u_ref, Zfix):
+    def _build(self, modes, terminal, cell_constraints, soft, Zfix):
         n, m = self.n, self.m
         Nt = len(modes)
         maps = [affine_map(md) for md in modes]
@@ -310,21 +310,24 @@ class TubeMPC:
             Phi[i + 1] = AK @ Phi[i]
             Wg.append(np.hstack([AK @ Wg[i], W]))
         # cost
+        # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
         Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
+        Fr = np.zeros((nv, n)); Fu = np.zeros((nv, m))
         for i in range(1, Nt + 1):
             Wt = self.P if i == Nt else self.Q
             TW = T[i].T @ Wt
             Hc += TW @ T[i]
             Fx += TW @ S[i]
-            fc += TW @ (d[i] - x_ref)
+            fc += TW @ d[i]
+            Fr -= TW
         for i in range(Nt + (1 if joint_T else 0)):
             sl = slice(i * m, (i + 1) * m)
             Hc[sl, sl] += self.R
-            fc[sl] -= self.R @ u_ref
+            Fu[sl] -= self.R
         if nv > nu:
             Hc[nu, nu] += self.soft_weight
             fc[nu] += 0.5 * self.soft_weight
-        Hc, Fx, fc = 2 * Hc, 2 * Fx, 2 * fc
+        Hc, Fx, fc, Fr, Fu = 2 * Hc, 2 * Fx, 2 * fc, 2 * Fr, 2 * Fu
         # constraints: rows (Gx_row, Gu_row) per step with tightening directions C (rows x n)
         G_rows, g_rows, Gx_rows, C_rows, step_rows = [], [], [], [], []
         lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
@@ -384,7 +387,10 @@ class TubeMPC:
             t0 = np.abs(C @ Zfix).sum(1)
             M0 = None
         else:
-            t0 = np.array([np.abs(C[r] @ Wg_all[rstep[r]]).sum() for r in range(C.shape[0])])
+            t0 = np.zeros(C.shape[0])
+            for i in np.unique(rstep):
+                rows = rstep == i
+                t0[rows] = np.abs(C[rows] @ Wg_all[i]).sum(1)
             M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
         # input bounds: u_i in U tightened by h_E(K_j row)
         Krows = []
@@ -407,18 +413,18 @@ class TubeMPC:
                 KPhi[sl] = K @ Phi[i]
             lb[sl] = self.u_low + ti
             ub[sl] = self.u_high - ti
-        return dict(lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, G=Gm, g=gm,
+        return dict(lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
                     Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
                     lb=lb, ub=ub, fixed=Zfix is not None, Zfix=Zfix, joint_T=joint_T, Ks=Ks)
 
-    def _problem(self, modes, terminal, cell_constraints, soft, x_ref, u_ref):
+    def _problem(self, modes, terminal, cell_constraints, soft):
         key = (tuple(mode_key(md) for md in modes),
                None if terminal is None else (terminal.key if terminal.key is not None else id(terminal)),
-               bool(cell_constraints), bool(soft), x_ref.tobytes(), u_ref.tobytes())
+               bool(cell_constraints), bool(soft))
         prob = self._cache.get(key)
         if prob is None:
             Zfix = self._use_fixed(modes)
-            prob = self._build(modes, terminal, cell_constraints, soft, x_ref, u_ref, Zfix)
+            prob = self._build(modes, terminal, cell_constraints, soft, Zfix)
             if len(self._cache) >= self._max_cache:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = prob
@@ -444,7 +450,7 @@ class TubeMPC:
         modes = list(modes)
         if not modes:
             raise ValueError("modes must hold at least one mode")
-        prob = self._problem(modes, terminal, cell_constraints, terminal_soft, x_ref, u_ref)
+        prob = self._problem(modes, terminal, cell_constraints, terminal_soft)
         Nt, nv, nu, m = prob["Nt"], prob["nv"], prob["nu"], self.m
         t = prob["t0"]
         box = prob["box0"]
@@ -459,7 +465,7 @@ class TubeMPC:
             lb, ub = lb.copy(), ub.copy()
             lb[:prob["nu"]] += ti
             ub[:prob["nu"]] -= ti
-        f = prob["Fx"] @ x0 + prob["fc"]
+        f = prob["Fx"] @ x0 + prob["fc"] + prob["Fr"] @ x_ref + prob["Fu"] @ u_ref
         b = prob["g"] - t - prob["Gx"] @ x0
         res = solve_qp(prob["H"], f, prob["G"], b, lb, ub, solver=self.solver, x0=warm)
         sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, Nt,
@@ -473,16 +479,24 @@ class TubeMPC:
             sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
             sol.terminal_slack = float(v[nu]) if nv > nu else 0.0
             sol.terminal_reached = terminal is not None and sol.terminal_slack <= self.terminal_tol
-            sol.cost = float(res.objective + x0 @ self._const(prob, x0, x_ref, u_ref))
+            sol.cost = float(res.objective + self._const(prob, x0, x_ref, u_ref))
             if nv > nu and sol.terminal_slack > self.terminal_tol:
                 sol.status = "relaxed"
             sol.info["v"] = v
         sol.solve_time = time.perf_counter() - t_start
         return sol
 
-    def _const(self, prob, x0, x_ref, u_ref):
-        # constant terms of the cost are irrelevant for the argmin; report the QP objective
-        return np.zeros(self.n)
+    def _const(self, prob, x0, x_ref, u_ref) -> float:
+        """The cost's terms that do not depend on the decision variables, so that ``cost`` is
+        J of (33) itself (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum
+        ||u_ref||^2_R over the input blocks."""
+        Nt = prob["Nt"]
+        total = 0.0
+        for i in range(1, Nt + 1):
+            e = prob["S"][i] @ x0 + prob["d"][i] - x_ref
+            total += e @ (self.P if i == Nt else self.Q) @ e
+        blocks = Nt + (1 if prob["joint_T"] else 0)
+        return float(total + blocks * (u_ref @ self.R @ u_ref))
 
     # ------------------------------------------------------------ paper form with horizon search
     def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
