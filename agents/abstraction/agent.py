@@ -36,7 +36,7 @@ from scipy.optimize import lsq_linear
 
 from .config import AgentConfig
 from .controller import HybridController
-from .costs import CachedCost, GeometricCost
+from .costs import BoxDistanceHeuristic, CachedCost, GeometricCost
 from .labels import label_cells
 from .minimax import robust_gain
 from .network import ReLUNetwork
@@ -197,13 +197,40 @@ class AbstractionAgent:
                 self._gains[key] = g
             return g.K
 
+        if cfg.tighten not in ("all", "safety"):
+            raise ValueError(f"unknown tighten {cfg.tighten!r}; expected 'all' or 'safety'")
+        n_neurons = self.network.n_neurons
+        obstacle_groups = [np.asarray(self.complex.region_bits[i], int)
+                           for i in range(1, 1 + len(task.obstacles))] if cfg.refine_regions else []
+
+        def tighten_rows(cell):
+            """Rows the tube tightens: domain walls; the face of an obstacle the cell borders (the
+            one bit that keeps it out of that obstacle); with tighten="all" also the neuron facets.
+            Faces between free cells (target faces, other obstacle faces) are not tightened: the
+            union of free cells is free, and tightening them would forbid crossing."""
+            bits, pattern = np.asarray(cell.facet_bits), np.asarray(cell.pattern)
+            mask = bits < 0
+            if cfg.tighten == "all":
+                mask |= (bits >= 0) & (bits < n_neurons)
+            for group in obstacle_groups:
+                outside = group[pattern[group]]
+                if outside.size == 1:
+                    mask |= bits == outside[0]
+            return mask
+
         self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
-                           w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q)
-        self._controller = HybridController(self.mpc)
+                           w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
+                           tighten_rows=tighten_rows)
+        self._controller = HybridController(self.mpc, reinit=cfg.reinit)
+        self.heuristic = None
         if cfg.edge_cost == "geometric":
             dims = np.flatnonzero(q > 0.05 * q.max())
-            self.cost = CachedCost(GeometricCost(n, dims=dims))
+            geometric = GeometricCost(n, dims=dims)
+            self.cost = CachedCost(geometric)
+            if hasattr(task.target, "low"):         # A*: distance to the target box, admissible
+                self.heuristic = BoxDistanceHeuristic(geometric, task.target.low[dims],
+                                                      task.target.high[dims])
         elif cfg.edge_cost == "qp":
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
@@ -233,7 +260,8 @@ class AbstractionAgent:
     def _plan(self, start) -> Plan:
         cfg = self.config
         return shortest_path(self.complex, start, self.labels.is_target, self.labels.is_barrier,
-                             self.cost, n_max=cfg.n_max, max_expansions=cfg.max_expansions)
+                             self.cost, n_max=cfg.n_max, heuristic=self.heuristic,
+                             max_expansions=cfg.max_expansions)
 
     @property
     def active_plan(self) -> Plan:

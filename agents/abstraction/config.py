@@ -43,6 +43,8 @@ class AgentConfig:
     alpha: float = 0.9                  # discount of the game (35)
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target"
+    reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
+    tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -69,16 +71,19 @@ class AgentConfig:
 _PAPER_TRAINING = dict(train_preset="paper")
 # A stiff error feedback for the upright pendulum: the minimax gain must dominate the model's
 # bias at the (unstable) 45-degree equilibrium, else the hold drifts out of the target.
+# The vehicle's one-step model error is a large part of its step (0.05 m): the nominal restarts
+# at the measured state every step (Chisci et al. 2001) and only the safety rows are tightened.
+_VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=20, reinit="always", tighten="safety")
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
     "vehicle": {
         "paper": AgentConfig(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
-                             q_weights=(1.0, 1.0, 0.01), horizon=20),
+                             **_VEHICLE_CONTROL),
         "default": AgentConfig(samples=1500, hidden=(25,), target="delta",
-                               q_weights=(1.0, 1.0, 0.01), horizon=20),
-        "quick": AgentConfig(samples=800, hidden=(16,), target="delta", q_weights=(1.0, 1.0, 0.01),
-                             horizon=15, train_options={"epochs": 800}),
+                               train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL),
+        "quick": AgentConfig(samples=1500, hidden=(25,), target="delta",
+                             train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL),
     },
     "pendulum": {
         "paper": AgentConfig(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,

@@ -160,6 +160,7 @@ class ReLUModel:
                     with torch.no_grad():
                         self.history["val"].append(float(torch.mean((net(zv) - yv) ** 2)))
             self._net = net
+            self._exported = None
         finally:
             torch.set_num_threads(n_threads)
         return self
@@ -170,6 +171,8 @@ class ReLUModel:
         W_out' = diag(sy) W_out, b_out' = sy * b_out + my."""
         if self._net is None:
             raise ValueError("model is not trained: call fit() first")
+        if getattr(self, "_exported", None) is not None:
+            return self._exported
         mz, sz, my, sy = self._norm
         lin = [m for m in self._net if isinstance(m, torch.nn.Linear)]
         W = [m.weight.detach().numpy().astype(float).copy() for m in lin]
@@ -178,7 +181,8 @@ class ReLUModel:
         B[0] = B[0] - W[0] @ mz
         W[-1] = sy[:, None] * W[-1]
         B[-1] = sy * B[-1] + my
-        return ReLUNetwork(W, B, self.n_state, self.n_input, self.target, self.output_map, self.dt)
+        self._exported = ReLUNetwork(W, B, self.n_state, self.n_input, self.target, self.output_map, self.dt)
+        return self._exported
 
     def predict(self, X, U) -> np.ndarray:
         """x_next predicted for states X (N, n) and inputs U (N, m)."""

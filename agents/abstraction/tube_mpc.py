@@ -16,6 +16,11 @@ Tube (error sets E_i, zonotopes with centre 0):
   valid for non-contractive A_K and per-mode gains.
 * ``tube="fixed"``: E_i = Z for all i, Z = (1 - a)^{-1} F_s the outer approximation of the minimal
   RPI set (Rakovic et al. 2005) of a common A_K with rho(A_K) < 1 (A_K^s W within a W).
+* ``tighten_rows(mode)`` (optional) says which rows of a mode's polytope are tightened; the others
+  bind the nominal only. The agent uses it to tighten the safety rows (domain walls, obstacle and
+  target faces) and leave the neuron facets untightened when the nominal restarts at the measured
+  state every step (``HybridController(reinit="always")``): the applied pair is then the nominal's
+  step-0 pair, inside its cell, so the prediction of the real step is exact up to W.
 The per-step cross-section is exposed as the half-widths of the interval hull of E_i
 (``MPCSolution.tube_halfwidth``) and the per-row support values (``tightening``).
 
@@ -89,11 +94,12 @@ class Terminal:
     joint: bool = False
     gain: np.ndarray | None = None
     key: object = None
+    tighten: np.ndarray | None = None      # bool per row (True: tighten by the tube); None: all
 
 
-def terminal_from_mode(mode, gain=None) -> Terminal:
+def terminal_from_mode(mode, gain=None, tighten=None) -> Terminal:
     H, h = joint_polytope(mode)
-    return Terminal(H, h, True, gain, ("mode", mode_key(mode)))
+    return Terminal(H, h, True, gain, ("mode", mode_key(mode)), tighten)
 
 
 def terminal_box(low, high) -> Terminal:
@@ -209,7 +215,7 @@ class TubeMPC:
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 max_cache=256):
+                 max_cache=256, tighten_rows: Callable | None = None):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -248,6 +254,9 @@ class TubeMPC:
         self.terminal_tol = float(terminal_tol)
         self._cache: dict = {}
         self._max_cache = max_cache
+        # tighten_rows(mode) -> bool per row of the mode's polytope (True: tighten by the tube);
+        # default all rows. Rows left untightened bind the nominal only (see module docstring).
+        self.tighten_rows = tighten_rows
         self._Z: dict = {}
 
     # ------------------------------------------------------------ gains / tube
@@ -344,23 +353,25 @@ class TubeMPC:
                     H, h = joint_polytope(modes[i])
                     if H.shape[1] != n + m:
                         raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
-                    blocks.append((H[:, :n], H[:, n:], h, False))
+                    mask = None if self.tighten_rows is None else np.asarray(self.tighten_rows(modes[i]), bool)
+                    blocks.append((H[:, :n], H[:, n:], h, False, mask))
             if i > 0:
                 fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
                 blocks.append((np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
-                               np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False))
+                               np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False, None))
             if last and terminal is not None:
                 Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
                 if terminal.joint:
                     if Ht.shape[1] != n + m:
                         raise ValueError("joint terminal polytope needs n + m columns")
                     K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
-                    blocks.append((Ht[:, :n], Ht[:, n:], ht, True))
+                    mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
+                    blocks.append((Ht[:, :n], Ht[:, n:], ht, True, mask))
                 else:
                     if Ht.shape[1] != n:
                         raise ValueError("state terminal polytope needs n columns")
-                    blocks.append((Ht, np.zeros((Ht.shape[0], m)), ht, True))
-            for Hx, Hu, h, is_term in blocks:
+                    blocks.append((Ht, np.zeros((Ht.shape[0], m)), ht, True, None))
+            for Hx, Hu, h, is_term, mask in blocks:
                 if Hx.shape[0] == 0:
                     continue
                 G = Hx @ T[i]
@@ -372,7 +383,10 @@ class TubeMPC:
                 G_rows.append(G)
                 g_rows.append(h - Hx @ d[i])
                 Gx_rows.append(Hx @ S[i])
-                C_rows.append(Hx - Hu @ K)
+                Ci = Hx - Hu @ K
+                if mask is not None:
+                    Ci = Ci * mask[:, None]
+                C_rows.append(Ci)
                 step_rows.append(np.full(Hx.shape[0], i))
             if i < Nt or joint_T:
                 lb_dirs.append((i, K))
@@ -621,7 +635,9 @@ class TubeMPC:
             # Soundness: the last predicted state x_bar_k must also lie in an allowed cell. With no
             # terminal set of the caller's, it must admit some u with (x_bar_k, u) in the mode the
             # rollout gave step k (the last step's mode for k = N), tightened like a stage.
-            term = terminal if terminal is not None else terminal_from_mode(modes[min(k, N - 1)])
+            md = modes[min(k, N - 1)]
+            term = terminal if terminal is not None else terminal_from_mode(
+                md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
             final = self.solve(x0, modes[:k], term, x_ref, u_ref, error_set,
                                cell_constraints=True, terminal_soft=terminal is not None)
             qp_solves += 1; qp_it += final.qp_iterations
