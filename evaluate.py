@@ -27,13 +27,18 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
+# Small matrices everywhere: multi-threaded BLAS only adds overhead (measured: a vehicle episode
+# took 21.7 s with the default threads and 9.7 s with one). Set before numpy is imported.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-PRESETS = ("quick", "default", "paper")
-DEFAULT_SEEDS = {"quick": 1, "default": 2, "paper": 2}
-DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2}
+import numpy as np  # noqa: E402
+
+PRESETS = ("quick", "default", "paper", "full")
+AGENTS = ("abstraction", "sac", "td3", "ppo")
+DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5}
+DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2, "full": 2}
 
 
 def parse_args(argv=None):
@@ -45,7 +50,8 @@ def parse_args(argv=None):
                    help=f"comma-separated benchmarks among {sorted(BENCHMARKS)}, or 'all' (default)")
     p.add_argument("--preset", default="default", choices=PRESETS,
                    help="agent sizes/training: 'quick' smoke test, 'default' measured-better "
-                        "settings, 'paper' the paper's sizes and training (default: default)")
+                        "settings, 'paper' the paper's sizes and training, 'full' default for the "
+                        "abstraction agent and the long RL training budgets (default: default)")
     p.add_argument("--seeds", type=int, default=None,
                    help="number of seeds 0..N-1; each seed learns its own agent "
                         f"(default: {DEFAULT_SEEDS})")
@@ -54,8 +60,10 @@ def parse_args(argv=None):
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--jobs", type=int, default=1,
                    help="seeds run in parallel processes through joblib (default 1)")
-    p.add_argument("--agent", default="abstraction", choices=("abstraction",),
-                   help="which agent to evaluate (default: the abstraction agent)")
+    p.add_argument("--agent", default="abstraction",
+                   help="comma-separated agents among abstraction, sac, td3, ppo, or 'all': the RL "
+                        "baselines (stable-baselines3) run on the same environments, seeds and "
+                        "initial states and add a comparison table (default: abstraction)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = p.parse_args(argv)
     names = sorted(BENCHMARKS) if args.benchmark == "all" else [
@@ -66,6 +74,11 @@ def parse_args(argv=None):
     args.benchmarks = ["pendulum", "vehicle", "leg"] if args.benchmark == "all" else names
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
     args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
+    agents = list(AGENTS) if args.agent == "all" else [a.strip() for a in args.agent.split(",") if a.strip()]
+    bad_agents = [a for a in agents if a not in AGENTS]
+    if bad_agents or not agents:
+        p.error(f"unknown agent {bad_agents or args.agent!r}; choose from {list(AGENTS)} or 'all'")
+    args.agents = agents
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
     if args.episodes < 1:
@@ -133,7 +146,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     variants = variants or [("", {})]
     envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
-    agent = AbstractionAgent(envs[0], preset(benchmark, preset_name))
+    agent = AbstractionAgent(envs[0], preset(benchmark, "default" if preset_name == "full" else preset_name))
     try:
         agent.learn(seed=seed)
     except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
@@ -281,6 +294,7 @@ def evaluate_vehicle_or_leg(benchmark, args, out_dir):
         names, scale, unit = ("q1", "q2"), 180 / np.pi, ("deg", "deg")
     stats = _error_stats(err, names, scale)
     res = summarise(benchmark, seeds_out, args.preset, {"error_statistics": stats})
+    res["_comparison"] = _comparison_data(seeds_out)
     paper = get_benchmark(benchmark).paper_table
     header = ["error", "ours max", "ours var", "ours mean", "paper max", "paper var", "paper mean", "unit"]
     rows = [[n, stats.get(n, {}).get("max"), stats.get(n, {}).get("var"), stats.get(n, {}).get("mean"),
@@ -331,6 +345,8 @@ def evaluate_pendulum(args, out_dir):
         }
         all_seeds += outs
     res = summarise("pendulum", all_seeds, args.preset, {"levels": per_level})
+    # the comparison with the RL baselines uses the benchmark's own environment (w_max = 0.05, uniform)
+    res["_comparison"] = _comparison_data(_variant(seeds_out, f"{0.05}/uniform"))
     paper = get_benchmark("pendulum").paper_table
     header = ["w_max", "tube", "ours mean |dtheta| [deg]", "ours var [deg^2]", "ours max [deg]",
               "paper mean", "paper var", "paper max", "success rate", "tube containment"]
@@ -350,7 +366,7 @@ def evaluate_pendulum(args, out_dir):
         target = None
         if ag is not None:
             target = (ag.task.target.low[0], ag.task.target.high[0])
-        uniform = {k: v for k, v in fig_runs.items() if "uniform" in k}
+        uniform = {k: v for k, v in fig_runs.items() if "uniform" in k} or fig_runs
         plot_tube_time(out_dir / "fig17_theta_tube.png", uniform, dt=0.01, target=target)
         plot_phase(out_dir / "fig18_phase.png", uniform)
         if ag is not None:
@@ -379,6 +395,54 @@ def _figures_vehicle_leg(benchmark, seeds_out, out_dir, args):
     _common_figures(s0["_agent"], s0, out_dir, (0, 1), names)
 
 
+def _comparison_data(seeds_out):
+    ok = [s for s in seeds_out if "failed" not in s]
+    return {"episodes": [e for s in seeds_out for e in s.get("episodes", [])],
+            "offline_s": float(np.mean([s["report"]["timing"]["offline_s"] for s in ok])) if ok else float("nan"),
+            "samples": int(ok[0]["report"]["samples"]) if ok else 0}
+
+
+def compare_baselines(benchmark, args, out_dir, abstraction=None):
+    """Train (or reuse from the cache) each RL baseline per seed, run it with the shared loop on
+    the same seeds and initial states as the abstraction agent, and write the comparison table
+    (comparison.md/.csv/.json) and the learning curves (learning_curves.png)."""
+    import gymnasium
+
+    from agents.baselines import BaselineAgent
+    from agents.comparison import comparison_markdown, comparison_rows, plot_learning_curves, write_comparison
+    from agents.evaluation import initial_states, run_episode
+    from agents.suite import get_benchmark
+
+    from tqdm.auto import tqdm
+
+    bench = get_benchmark(benchmark)
+    budget = "default" if args.preset == "paper" else args.preset
+    results, offline, samples, curves = {}, {}, {}, {}
+    if abstraction is not None:
+        results["abstraction"] = abstraction["episodes"]
+        offline["abstraction"], samples["abstraction"] = abstraction["offline_s"], abstraction["samples"]
+    env = gymnasium.make(bench.env_id, **bench.env_kwargs)
+    for algo in [a for a in args.agents if a != "abstraction"]:
+        records, times, n = [], [], []
+        curves[algo] = []
+        for seed in tqdm(range(args.seeds), desc=f"{benchmark} {algo}", leave=False):
+            agent = BaselineAgent.train(benchmark, algo, budget, seed, cache_dir=out_dir / "baselines")
+            times.append(agent.offline_seconds)
+            n.append(agent.samples)
+            curves[algo].append(agent.info.get("learning_curve", []))
+            records += [run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
+                                    success_kind=bench.success_kind).summary()
+                        for k, x0 in enumerate(initial_states(env, args.episodes, seed))]
+        results[algo], offline[algo], samples[algo] = records, float(np.mean(times)), int(np.mean(n))
+    rows = comparison_rows(results, offline, samples)
+    title = f"{benchmark}: agents on the same seeds and initial states ({args.preset})"
+    write_comparison(rows, out_dir, title=title)
+    if curves and not args.no_figures:
+        plot_learning_curves(curves, samples.get("abstraction"), out_dir / "learning_curves.png",
+                             title=f"{benchmark}: RL learning curves")
+    return comparison_markdown(rows, title)
+
+
 def _jsonable(obj):
     if isinstance(obj, dict):
         return {k: _jsonable(v) for k, v in obj.items() if not str(k).startswith("_")}
@@ -401,16 +465,22 @@ def main(argv=None):
         t0 = time.perf_counter()
         bdir = out / name
         bdir.mkdir(parents=True, exist_ok=True)
-        if name == "pendulum":
-            res, text = evaluate_pendulum(args, bdir)
-        else:
-            res, text = evaluate_vehicle_or_leg(name, args, bdir)
-        res["timing"]["total_s"] = time.perf_counter() - t0
-        (bdir / "results.json").write_text(json.dumps(_jsonable(res), indent=2))
+        res, text = None, ""
+        if "abstraction" in args.agents:
+            if name == "pendulum":
+                res, text = evaluate_pendulum(args, bdir)
+            else:
+                res, text = evaluate_vehicle_or_leg(name, args, bdir)
+        if any(a != "abstraction" for a in args.agents):
+            text += "\n\n" + compare_baselines(name, args, bdir, res and res["_comparison"])
+        total = time.perf_counter() - t0
+        if res is not None:
+            res["timing"]["total_s"] = total
+            (bdir / "results.json").write_text(json.dumps(_jsonable(res), indent=2))
         print(f"\n## {name} ({args.preset}, {args.seeds} seed(s) x {args.episodes} episode(s), "
-              f"{res['timing']['total_s']:.0f} s)\n")
+              f"{total:.0f} s)\n")
         print(text)
-        summary[name] = {"success_rate": res["success_rate"], "total_s": res["timing"]["total_s"]}
+        summary[name] = {"success_rate": None if res is None else res["success_rate"], "total_s": total}
     print(f"\nwrote {out}/ in {time.perf_counter() - t_all:.0f} s: " + json.dumps(summary))
     return 0
 

@@ -42,7 +42,8 @@ PENDULUM_DISTURBANCES = ("uniform", "bang_bang")
 
 BENCHMARKS = {
     "vehicle": Benchmark(
-        "vehicle", "na_envs/Vehicle-v0", {}, "reach", PAPER_TABLE_1,
+        "vehicle", "na_envs/Vehicle-v0",
+        {"initial_box": ((-2.2, -0.3, -0.2), (-1.8, 0.3, 0.2))}, "reach", PAPER_TABLE_1,
         "kinematic vehicle (eq. 53) around an obstacle to a target box"),
     "pendulum": Benchmark(
         "pendulum", "na_envs/InvertedPendulum-v0", {}, "reach_and_hold", PAPER_TABLE_3,

@@ -130,8 +130,9 @@ def main():
         X, U, Xn = vehicle_data(1500, seed=0)
         t0 = time.perf_counter()
         net = ReLUModel(3, 2, (25,), target="delta", seed=0).fit(X, U, Xn).export()
+        train_s = time.perf_counter() - t0
         res = run("vehicle 5->25 (trained)", net, VEHICLE_LOW, VEHICLE_HIGH, args.naive and "vehicle" in naive_extra)
-        res["train_seconds"] = round(time.perf_counter() - t0, 1)
+        res["train_seconds"] = round(train_s, 1)
         print(json.dumps(res), flush=True)
 
 

@@ -13,6 +13,7 @@ import evaluate
     (["--seeds", "0"], "--seeds must be >= 1"),
     (["--episodes", "0"], "--episodes must be >= 1"),
     (["--jobs", "0"], "--jobs must be >= 1"),
+    (["--agent", "dqn"], "unknown agent"),
 ])
 def test_bad_configuration_fails_fast(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:

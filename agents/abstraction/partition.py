@@ -8,7 +8,8 @@ Bit k has a hyperplane s_k(z) = a_k.z + beta_k (for neurons of layer l it depend
 layers < l, eq. 19); bit k is 1 iff s_k(z) >= 0.  For a region {x : H x <= h} given in STATE
 coordinates, face r has s_r(z) = H_r x - h_r (zeros for the input columns), so bit 1 means
 "outside that face" and a cell lies inside the region iff all the region's bits are 0.
-A face that does not cut D simply gives a bit that is constant on D (no extra cells).
+A face that does not cut D (its slab within D is thinner than 2 tol, e.g. a box face lying on a
+domain wall, or a face outside D) keeps its bit, constant on D; it never splits a cell.
 
 Two ways to get cells, the same :class:`Cell` objects:
 
@@ -188,6 +189,15 @@ class CellComplex:
         self._R = np.vstack(R) if R else np.zeros((0, d))
         self._r0 = np.concatenate(r0) if r0 else np.zeros(0)
         self.n_bits = k
+        # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
+        # on D: they are never used to split (and never make a vertex degenerate)
+        self._bit_const = np.full(k, -1, dtype=np.int8)
+        if self._R.shape[0]:
+            Rn = np.linalg.norm(self._R, axis=1)
+            smax = np.maximum(self._R * upper, self._R * lower).sum(axis=1) + self._r0
+            smin = np.minimum(self._R * upper, self._R * lower).sum(axis=1) + self._r0
+            const = np.where(smax <= 2 * tol * Rn, 0, np.where(smin >= -2 * tol * Rn, 1, -1))
+            self._bit_const[self.n_neurons:] = const
         self._cache: dict[str, Cell | None] = {}
         self.stats = {"lps": 0, "seconds": 0.0, "cells_built": 0, "cache_hits": 0, "empty": 0}
         wall_A = np.vstack([np.eye(d), -np.eye(d)])
@@ -413,9 +423,12 @@ class CellComplex:
                 ci = np.flatnonzero(const)
                 has1[ci] = beta[ci] >= 0
                 has0[ci] = ~has1[ci]
+            if self._bit_const[k] >= 0:                     # region face not cutting D
+                has1[:] = self._bit_const[k] == 1
+                has0[:] = ~has1
             split = has0 & has1
             on = np.abs(v) <= eps
-            if np.any(on):                                  # points on the hyperplane: bit k active there
+            if self._bit_const[k] < 0 and np.any(on):       # points on the hyperplane: bit k active there
                 _set_bit(M, on, 2 * d + k)
             # children ids: (node, side) in node order
             child = np.full((n_nodes, 2), -1, dtype=np.int64)
@@ -455,7 +468,8 @@ class CellComplex:
                     else:
                         val = Vn @ S_glob[: k + 1].T + s_glob[: k + 1]
                         nr = np.linalg.norm(S_glob[: k + 1], axis=1)
-                    actn[:, 2 * d: 2 * d + k + 1] = np.abs(val) <= eps * np.maximum(nr, 1e-300)
+                    actn[:, 2 * d: 2 * d + k + 1] = (np.abs(val) <= eps * np.maximum(nr, 1e-300)) \
+                        & (self._bit_const[: k + 1] < 0)
                     actn[:, 2 * d + k] = True
                     Mn = _pack(actn, n_w)
                     parts_V += [Vn, Vn]
