@@ -10,8 +10,9 @@ and disturbance level), runs the episodes with the shared evaluation loop, and w
 paper's figures beside ours), ``table.md`` / ``table.csv`` (the paper-style table) and PNG figures.
 
 Definitions used in the tables:
-* error statistics (Tables 1-3): per step, real minus nominal state (x_k - x_bar_k) over all
-  steps of all episodes; "max" and "mean" of its absolute value, "var" of the signed error;
+* error statistics (Tables 1-3): per step, real minus nominal state (x_k - x_bar_k, x_bar_k the
+  nominal the controller predicted for step k one step earlier) over all steps of all episodes;
+  "max" and "mean" of its absolute value, "var" of the signed error;
 * success: see agents/evaluation.py (reach without violation; for hold tasks also in the target
   at the last step); violation rate: episodes with any constraint violation;
 * tube containment: steps whose measured state lies in the tube cross-section predicted for it;
@@ -110,11 +111,15 @@ def _step_rates(logs):
 
 
 def _errors(logs, transform=None):
-    """Real minus nominal per step (optionally mapped, e.g. to joint angles)."""
+    """Real minus nominal per step: x_k - x_bar_k, where x_bar_k is the nominal state the
+    controller predicted for step k at step k-1 (before any re-initialisation; the first step of
+    an episode has none). Optionally mapped, e.g. to joint angles."""
     rows = []
     for log in logs:
         for s in log:
-            x, xb = np.asarray(s["x"]), np.asarray(s["x_bar"])
+            if s.get("x_pred") is None:
+                continue
+            x, xb = np.asarray(s["x"]), np.asarray(s["x_pred"])
             rows.append(transform(x) - transform(xb) if transform else x - xb)
     return np.array(rows)
 

@@ -87,9 +87,14 @@ STATE_HIGH = np.array([0.35, 0.38, 3.5, 3.5])
 ACTION_LOW = np.array([-0.15, -0.06])
 ACTION_HIGH = np.array([0.15, 0.06])
 HANGING_STATE = np.array([0.0, L1 + L2, 0.0, 0.0])
-TARGET_TORQUE = np.array([-0.08, 0.0])
-DEFAULT_TARGET = ((-0.0312, 0.3667, -0.05, -0.05), (-0.0152, 0.3747, 0.05, 0.05))
-JOINT_SAMPLING_BOX = Box(np.array([-0.8, -0.8, -4.5, -9.0]), np.array([0.8, 0.8, 4.5, 9.0]))
+INITIAL_JOINT_STATE = np.array([0.15, 0.3, 0.0, 0.0])      # bent knee, at rest (released)
+TARGET_TORQUE = np.array([-0.06, 0.04])
+TARGET_HALFWIDTH = np.array([0.01, 0.004, 0.05, 0.05])
+# Joint-state sampling box of sample_transitions: the task's knee branch q2 > 0, away from the
+# fold q2 = 0 and at the speeds of the task (see module doc, "Cartesian state and knee branches").
+JOINT_SAMPLING_BOX = Box(np.array([-0.35, 0.1, -1.0, -2.0]), np.array([0.3, 0.6, 1.0, 2.0]))
+# The identification experiment's joint ranges (both branches), kept for reference.
+CHIRP_JOINT_BOX = Box(np.array([-0.8, -0.8, -4.5, -9.0]), np.array([0.8, 0.8, 4.5, 9.0]))
 
 
 def forward_kinematics(q) -> np.ndarray:

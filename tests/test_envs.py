@@ -430,3 +430,25 @@ def test_box_polytope_and_region_padding():
         Box([1.0], [0.0])
     with pytest.raises(ValueError, match="region"):
         as_region("box", low, high)
+
+
+def test_pendulum_declared_disturbance_bound_holds():
+    """task.disturbance_bound bounds how far the disturbance moves one control step."""
+    rng = np.random.default_rng(5)
+    for kind in ("uniform", "bang_bang"):
+        noisy = gym.make("na_envs/InvertedPendulum-v0", w_max=0.1, disturbance=kind).unwrapped
+        clean = gym.make("na_envs/InvertedPendulum-v0", w_max=0.1, disturbance="none").unwrapped
+        bound = noisy.task.disturbance_bound
+        assert bound is not None and np.all(bound > 0)
+        noisy.reset(seed=1)
+        worst = np.zeros(2)
+        for _ in range(50):
+            x = rng.uniform([-1.0, -2.0], [1.0, 2.0])
+            u = rng.uniform(-0.3, 0.3, 1)
+            noisy.reset(options={"state": x})
+            clean.reset(options={"state": x})
+            a, *_ = noisy.step(u)
+            b, *_ = clean.step(u)
+            worst = np.maximum(worst, np.abs(a - b))
+        assert np.all(worst <= bound + 1e-12)
+        assert np.all(worst >= 0.2 * bound)     # and it is not vacuous

@@ -12,8 +12,14 @@ Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
 5. **labels** -- initial / target / barrier cells;
 6. **plan** -- exact shortest path (or BCO, Alg. 1) from the initial to a target cell;
 7. **control** -- ``HybridController``: tube-MPC over a mode sequence (every predicted step uses
-   the affine map of its own cell and stays in it, tightened by the tube; barrier cells are never
-   used) plus the per-cell minimax error gain, u = u_bar - K_e (x - x_bar) (eqs. 31, 45).
+   the affine map of its own cell and stays in it; barrier cells are never used) plus the per-cell
+   minimax error gain, u = u_bar - K_e (x - x_bar) (eqs. 31, 45). Two schemes (``config``):
+   ``reinit="tube_exit", tighten="all"`` (pendulum): the nominal is propagated, the real state is
+   kept in its tube by K_e, and every cell row is tightened, so the real (x, u) stays in the
+   nominal's cell; ``reinit="always", tighten="safety"`` (vehicle, Chisci et al. 2001): the
+   nominal restarts at the measured state each step, so the applied pair is the nominal's step-0
+   pair (in its cell by construction), and only safety rows (domain walls, bordering obstacle
+   faces) are tightened -- needed where the one-step model error is a large part of a cell.
 
 Tracking (``config.tracking``): "target" tracks the target region's centre with the model's
 holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells
@@ -23,7 +29,9 @@ state is in.
 
 ``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
-that cell (model validity), the nominal state, the tube cross-section, QP status and saturation.
+that cell (model validity), the nominal state predicted for this step at the previous one
+(``x_pred``) and the nominal used now (``x_bar``), whether x lay in the predicted tube, the tube
+cross-section, QP status and saturation.
 """
 from __future__ import annotations
 
@@ -221,7 +229,7 @@ class AbstractionAgent:
         self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
                            w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
-                           tighten_rows=tighten_rows)
+                           tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all")
         self._controller = HybridController(self.mpc, reinit=cfg.reinit)
         self.heuristic = None
         if cfg.edge_cost == "geometric":
@@ -350,7 +358,11 @@ class AbstractionAgent:
         return not self.labels.is_barrier(cell)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        """One control action for observation ``obs`` (SB3 signature; ``state`` is passed through)."""
+        """One control action for observation ``obs`` (SB3 signature; ``state`` is passed through).
+
+        Pass ``episode_start=True`` at the first step of each episode (SB3's ``evaluate_policy``
+        and ``agents.evaluation.run_episode`` do): it resets the nominal, the tube and the log.
+        The policy is deterministic; ``deterministic`` is accepted for the signature."""
         if self._controller is None:
             raise ValueError("the agent has not learned yet: call learn(seed) or load(dir)")
         x = np.asarray(obs, float).ravel()
@@ -364,6 +376,7 @@ class AbstractionAgent:
         self._controller.set_transition(locate=self._locate, allowed=self._allowed,
                                         x_ref=x_ref, u_ref=u_ref)
         in_tube = self._controller.contains(x)
+        x_pred = None if self._controller.x_bar is None else self._controller.x_bar.tolist()
         u, info = self._controller.step(x)
         z = np.concatenate([x, u])
         used = info.mode
@@ -372,7 +385,7 @@ class AbstractionAgent:
             "cell": used, "model_valid": bool(in_cell), "x_bar": info.x_bar.tolist(),
             "u_bar": info.u_bar.tolist(), "tube": info.tube_halfwidth.tolist(),
             "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
-            "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_ref": np.asarray(x_ref).tolist(),
+            "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
             "solve_ms": 1e3 * info.solve_time,
         })
         return u.astype(self.env.action_space.dtype), state

@@ -215,7 +215,7 @@ class TubeMPC:
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 max_cache=256, tighten_rows: Callable | None = None):
+                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -257,6 +257,9 @@ class TubeMPC:
         # tighten_rows(mode) -> bool per row of the mode's polytope (True: tighten by the tube);
         # default all rows. Rows left untightened bind the nominal only (see module docstring).
         self.tighten_rows = tighten_rows
+        # tighten_inputs=False: the input box binds the nominal inputs only (sound when the
+        # nominal restarts at the measured state each step: only u_bar_0 is applied, untightened)
+        self.tighten_inputs = bool(tighten_inputs)
         self._Z: dict = {}
 
     # ------------------------------------------------------------ gains / tube
@@ -425,6 +428,9 @@ class TubeMPC:
             else:
                 ti = np.abs(K @ Wg_all[i]).sum(1)
                 KPhi[sl] = K @ Phi[i]
+            if not self.tighten_inputs:
+                ti = np.zeros_like(ti)
+                KPhi[sl] = 0.0
             lb[sl] = self.u_low + ti
             ub[sl] = self.u_high - ti
         return dict(lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
