@@ -54,7 +54,7 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
 
 def chirp_experiment(env, duration_s: float = 80.0, seed: int = 0, *, amplitudes=(0.075, 0.028),
                      f_max=(3.0, 2.5), f_min: float = 0.1, f_min_jitter: float = 0.2,
-                     window: int = 5, encoder_counts: int | None = None, bias=(0.0, 0.0)) -> dict:
+                     window: int = 5, encoder_counts: int | None = None) -> dict:
     """The leg identification experiment of section 6.2 (chirp torques, encoder differences).
 
     Torques: linear chirps ``tau_j(t) = A_j sin(2 pi (f0_j t + (f1_j - f0_j) t^2 / (2 T)) + p_j)``
@@ -100,10 +100,7 @@ def chirp_experiment(env, duration_s: float = 80.0, seed: int = 0, *, amplitudes
     phases = rng.uniform(0.0, 2 * np.pi, size=2)
     f0 = f_min * (1.0 + f_min_jitter * rng.uniform(-1.0, 1.0, size=2))
     t = np.arange(steps + 1) * dt
-    bias = np.asarray(bias, dtype=np.float64)
-    if bias.shape != (2,) or not np.all(np.isfinite(bias)):
-        raise ValueError(f"bias must be 2 finite torques, got {bias!r}")
-    tau = bias + amplitudes * np.sin(2 * np.pi * (f0 * t[:, None] + (f_max - f0) * t[:, None] ** 2
+    tau = amplitudes * np.sin(2 * np.pi * (f0 * t[:, None] + (f_max - f0) * t[:, None] ** 2
                                             / (2 * duration_s)) + phases)
     tau = np.clip(tau, base.task.action_low, base.task.action_high)
 

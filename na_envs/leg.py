@@ -24,12 +24,16 @@ domain X           x_e in [-0.35, 0.35], z_e in [0.10, 0.38], xdot_e, zdot_e in 
 action             torques [tau1, tau2] in [-0.15, 0.15] x [-0.06, 0.06] N m (twice the chirp
                    amplitudes; the model's ctrlrange); clipped
 dt                 frame_skip * 1 ms; default frame_skip 10 -> 10 ms
-initial state      hanging rest: joint state 0, observation (0, 0.372, 0, 0)
-target             box x_e in [-0.0312, -0.0152], z_e in [0.3667, 0.3747], xdot_e, zdot_e in
-                   [-0.05, 0.05]: around the steady state of tau* = (-0.08, 0) N m, i.e.
-                   q* = (-0.1162, +0.1162) rad, (x_e, z_e) = (-0.0232, 0.3707) m; tau* is 53 %
-                   of the hip limit. (Statically the holdable workspace is small: gravity
+initial state      released at rest with the knee bent: joint state (0.15, 0.3, 0, 0), observation
+                   (0.1047, 0.3526, 0, 0) (``INITIAL_JOINT_STATE``); the hanging rest q = 0 is
+                   reachable through ``reset(options={"joint_state": np.zeros(4)})``
+target             box x_e in [-0.01, 0.01], z_e in [0.3634, 0.3714], xdot_e, zdot_e in
+                   [-0.05, 0.05]: around the steady state of tau* = (-0.06, 0.04) N m, i.e.
+                   q* = (-0.1455, +0.3146) rad, (x_e, z_e) = (0.0000, 0.3674) m; tau* is 40 / 67 %
+                   of the limits. (Statically the holdable workspace is small: gravity
                    torques m g L are 0.69 / 0.24 N m against limits 0.15 / 0.06 N m.)
+                   Why this task (and not the hanging rest to the steady state of (-0.08, 0),
+                   q2* = 0.116, the first version): see "Cartesian state and knee branches".
 reward             -||w * (x - c)||_2 + 1 per step in the target - 10 on a violation,
                    c the target centre, w = 1 / domain width
 termination        leaving X (``terminate_on_violation``, default True); success only if
@@ -42,11 +46,21 @@ where J is singular (det J = -L1 L2 sin q2), e.g. at the hanging rest state.
 ``reset(options={"state": obs})`` solves the inverse kinematics on the branch q2 >= 0 (the target
 lies on it), joint velocities by J^-1 (least squares at q2 = 0, where a radial velocity is not
 attainable and raises ValueError). ``reset(options={"joint_state": [q1, q2, q1dot, q2dot]})``
-sets the joint state exactly (its image must lie in X). :func:`na_envs.data.sample_transitions`
-draws joint states uniformly from ``JOINT_SAMPLING_BOX`` (q1, q2 in [-0.8, 0.8] rad,
-q1dot in [-4.5, 4.5], q2dot in [-9, 9] rad/s - both branches, about the joint ranges of the
-chirp data: |q| <= 0.82, |q1dot| <= 4.2, |q2dot| <= 9.4), so the learned Cartesian map sees
-both branches near q2 = 0.
+sets the joint state exactly (its image must lie in X).
+
+The end-effector dynamics Yddot = f(Y, Ydot, tau) of eq. (55) are a function only on one branch:
+the mirror configuration (other knee sign, same foot point) accelerates differently, and near the
+fold q2 = 0 the radial coordinate is quadratic in q2 (z_e ~ 0.372 - 0.046 q2^2). The paper's chirp
+experiment starts from hanging rest and crosses q2 = 0 about 200 times in 80 s (half its samples
+per branch, also with a bias torque on the knee: the resonant swing whips the knee over), so a
+model learned from it averages both branches: held-out one-step velocity errors of 0.03-0.05 m/s
+(1.5 x that is the tube's W) against about 0.01-0.03 m/s that the torque limits can change in one
+10 ms step - no tube-MPC is feasible. Hence the task lies on the branch q2 > 0 with the knee bent
+(start q2 = 0.3, target q2* = 0.31) and :func:`na_envs.data.sample_transitions` draws joint states
+uniformly from ``JOINT_SAMPLING_BOX`` (q1 in [-0.35, 0.3], q2 in [0.1, 0.6] rad, q1dot in [-1, 1],
+q2dot in [-2, 2] rad/s): that branch, at the task's speeds (the abstraction agent's "default" leg
+preset learns from these; "paper" from the chirp). ``CHIRP_JOINT_BOX`` keeps the chirp data's joint
+ranges (|q| <= 0.82, |q1dot| <= 4.2, |q2dot| <= 9.4, both branches).
 
 Rendering (``render_mode="rgb_array"``, 240 x 320) is offscreen: ``MUJOCO_GL`` is set to "egl"
 (or "osmesa" when only OSMesa is found) if unset before mujoco is first imported.
@@ -158,13 +172,20 @@ def static_joint_angles(tau) -> np.ndarray:
     return np.array([q1, np.arcsin(s12) - q1])
 
 
+
+TARGET_JOINT_ANGLES = static_joint_angles(TARGET_TORQUE)
+_TARGET_CENTRE = np.concatenate([forward_kinematics(TARGET_JOINT_ANGLES), np.zeros(2)])
+DEFAULT_TARGET = (tuple(np.round(_TARGET_CENTRE - TARGET_HALFWIDTH, 4)),
+                  tuple(np.round(_TARGET_CENTRE + TARGET_HALFWIDTH, 4)))
+INITIAL_STATE = end_effector_state(INITIAL_JOINT_STATE)
+
 class LegEnv(NAEnv):
     """MuJoCo double-pendulum leg, observed in end-effector coordinates (see module doc)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
     reset_option_keys = ("state", "joint_state")
 
-    def __init__(self, *, frame_skip: int = 10, initial_state=HANGING_STATE, target=DEFAULT_TARGET,
+    def __init__(self, *, frame_skip: int = 10, initial_state=INITIAL_STATE, target=DEFAULT_TARGET,
                  obstacles=(), terminate_on_success: bool = False,
                  terminate_on_violation: bool = True, success_reward: float = 1.0,
                  violation_penalty: float = 10.0, render_mode: str | None = None,
@@ -187,8 +208,12 @@ class LegEnv(NAEnv):
                          success_reward=success_reward, violation_penalty=violation_penalty)
         self.params = {"L1": L1, "L2": L2, "m1": M1, "m2": M2, "g": G, "h": H,
                        "damping": self.model.dof_damping.copy()}
-        self._initial_joint_state = (np.zeros(4) if np.array_equal(task.initial_state, HANGING_STATE)
-                                     else inverse_kinematics(self._check_state(task.initial_state)))
+        if np.array_equal(task.initial_state, HANGING_STATE):
+            self._initial_joint_state = np.zeros(4)
+        elif np.array_equal(task.initial_state, INITIAL_STATE):
+            self._initial_joint_state = INITIAL_JOINT_STATE.copy()
+        else:
+            self._initial_joint_state = inverse_kinematics(self._check_state(task.initial_state))
         centre = task.target.centre if isinstance(task.target, Box) else self._reward_centre
         self.model.site_pos[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "target")] = (
             centre[0], 0.0, -centre[1])

@@ -320,7 +320,7 @@ def test_leg_end_effector_equals_eq54_and_mujoco_site():
 
 def test_leg_hanging_rest_is_equilibrium():
     env = make(LEG)
-    obs0, _ = env.reset(seed=0)
+    obs0, _ = env.reset(options={"joint_state": np.zeros(4)})
     np.testing.assert_allclose(obs0, [0.0, 0.372, 0.0, 0.0], atol=1e-15)
     for _ in range(100):
         obs, _, term, _, info = env.step([0.0, 0.0])
@@ -332,7 +332,7 @@ def test_leg_hanging_rest_is_equilibrium():
     assert info["joint_state"][2] < -0.1
 
 
-@pytest.mark.parametrize("tau", [(-0.08, 0.0), (0.06, 0.03)])
+@pytest.mark.parametrize("tau", [(-0.06, 0.04), (0.06, 0.03)])
 def test_leg_constant_torque_steady_state_matches_statics(tau):
     env = make(LEG, frame_skip=100)   # 100 ms per step, 120 s of simulated time
     env.reset(seed=0)
@@ -340,8 +340,25 @@ def test_leg_constant_torque_steady_state_matches_statics(tau):
         _, _, _, _, info = env.step(np.asarray(tau))
     np.testing.assert_allclose(info["joint_state"][:2], statics(tau), atol=2e-3)
     np.testing.assert_allclose(info["joint_state"][2:], 0.0, atol=2e-3)
-    if tau == (-0.08, 0.0):   # the documented target is around this steady state
+    if tau == (-0.06, 0.04):   # the documented target is around this steady state
         assert info["is_success"]
+
+
+def test_leg_default_task_lies_on_the_sampled_knee_branch():
+    from na_envs.leg import JOINT_SAMPLING_BOX, inverse_kinematics
+
+    env = make(LEG)
+    task = env.unwrapped.task
+    obs0, info = env.reset(seed=0)
+    np.testing.assert_allclose(obs0, task.initial_state, atol=1e-15)
+    centre = (task.target.low + task.target.high) / 2
+    for joint in (info["joint_state"], inverse_kinematics(centre)):
+        assert JOINT_SAMPLING_BOX.contains(joint), joint      # inside the uniform data's box
+        assert joint[1] >= 0.1                                # bent knee: away from the fold q2 = 0
+    assert not task.target.contains(obs0)
+    X, _, _ = sample_transitions(env, 200, seed=0)
+    joints = np.array([inverse_kinematics(x) for x in X])
+    assert np.all(joints[:, 1] > 0)                           # one branch: no 2-to-1 averaging
 
 
 # ------------------------------------------------------------------ rendering

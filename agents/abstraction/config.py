@@ -74,6 +74,11 @@ _PAPER_TRAINING = dict(train_preset="paper")
 # The vehicle's one-step model error is a large part of its step (0.05 m): the nominal restarts
 # at the measured state every step (Chisci et al. 2001) and only the safety rows are tightened.
 _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=20, reinit="always", tighten="safety")
+# The leg's one-step velocity error (W) is of the order of what the torque limits can change in a
+# step (about 0.01-0.03 m/s): as for the vehicle, the nominal restarts at the measured state every
+# step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
+# tightened input box within 2 steps and every QP is infeasible.
+_LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety")
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
@@ -97,12 +102,16 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
                              **_PENDULUM_GAIN),
     },
     "leg": {
+        # paper: the chirp identification of section 6.2 (from hanging rest: both knee branches).
         "paper": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",
-                             **_PAPER_TRAINING, tracking="target", horizon=20),
-        "default": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",
-                               tracking="target", horizon=20),
-        "quick": AgentConfig(samples=3000, data="chirp", hidden=(24,), target="acceleration",
-                             tracking="target", horizon=15, train_options={"epochs": 800}),
+                             **_PAPER_TRAINING, **_LEG_CONTROL),
+        # default: uniform joint-state samples on the task's knee branch (na_envs.leg
+        # JOINT_SAMPLING_BOX): the Cartesian dynamics are a function there (one branch, away from
+        # the fold q2 = 0), so the model error - the tube's W - drops below the input authority.
+        "default": AgentConfig(samples=8000, data="uniform", hidden=(40,), target="acceleration",
+                               **_LEG_CONTROL),
+        "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
+                             train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
 }
 

@@ -44,7 +44,8 @@ are replaced by the previous step's mode; solve the QP with those maps (domain a
 terminal soft), repeat until the modes agree; then solve once with every step constrained to its
 mode's tightened polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
-unconstrained.  If that fails, shorter prefixes of the sequence are tried
+unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
+of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
 (status "short_horizon"), else "infeasible" (the controller then falls back).
 """
 from __future__ import annotations
@@ -621,6 +622,7 @@ class TubeMPC:
         U = np.clip(U[:N], self.u_low, self.u_high)
         qp_solves, qp_it = 0, 0
         modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
+        first_modes = modes
         if modes is None:
             return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
                                solve_time=time.perf_counter() - t_start)
@@ -636,22 +638,37 @@ class TubeMPC:
             modes = new_modes
             if same:
                 break
-        final = None
-        for k in [N] + [k for k in (N // 2, N // 4, 2, 1) if 0 < k < N]:
-            # Soundness: the last predicted state x_bar_k must also lie in an allowed cell. With no
-            # terminal set of the caller's, it must admit some u with (x_bar_k, u) in the mode the
-            # rollout gave step k (the last step's mode for k = N), tightened like a stage.
-            md = modes[min(k, N - 1)]
-            term = terminal if terminal is not None else terminal_from_mode(
-                md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
-            final = self.solve(x0, modes[:k], term, x_ref, u_ref, error_set,
-                               cell_constraints=True, terminal_soft=terminal is not None)
-            qp_solves += 1; qp_it += final.qp_iterations
+        # Final solves, every step in its mode's tightened polytope: the iterated modes first,
+        # then (if they admit no feasible QP at any horizon) the modes of the initial inputs and
+        # of u_ref held, which start from cells the state is known to reach.
+        candidates = [modes, first_modes]
+        held, _ = self.rollout_modes(x0, np.tile(u_ref, (N, 1)), locate, allowed, current_mode)
+        if held is not None:
+            candidates.append(held)
+        final, seen = None, set()
+        for cand in candidates:
+            sig = tuple(mode_key(md) for md in cand)
+            if sig in seen:
+                continue
+            seen.add(sig)
+            for k in [N] + [k for k in (N // 2, N // 4, 2, 1) if 0 < k < N]:
+                # Soundness: the last predicted state x_bar_k must also lie in an allowed cell.
+                # With no terminal set of the caller's, it must admit some u with (x_bar_k, u) in
+                # the mode the rollout gave step k (the last step's mode for k = N), tightened
+                # like a stage.
+                md = cand[min(k, N - 1)]
+                term = terminal if terminal is not None else terminal_from_mode(
+                    md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
+                final = self.solve(x0, cand[:k], term, x_ref, u_ref, error_set,
+                                   cell_constraints=True, terminal_soft=terminal is not None)
+                qp_solves += 1; qp_it += final.qp_iterations
+                if final.ok:
+                    if k < N and final.status == "optimal":
+                        final.status = "short_horizon"
+                    elif k < N:
+                        final.info["short"] = True
+                    break
             if final.ok:
-                if k < N and final.status == "optimal":
-                    final.status = "short_horizon"
-                elif k < N:
-                    final.info["short"] = True
                 break
         final.mode_iterations = it
         final.qp_solves, final.qp_iterations = qp_solves, qp_it
