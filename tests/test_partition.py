@@ -197,3 +197,57 @@ def test_bad_input_raises_value_error():
     W[0][0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         ReLUNetwork(W, net.biases, 1, 2)
+
+
+def _generic_complex(net, lo, hi, regions):
+    """The same complex with the fixed-hyperplane fast path switched off (general rows)."""
+    cx = CellComplex(net, lo, hi, regions=regions)
+    cx._table = None
+    return cx
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fixed_hyperplane_rows_equal_general_normalisation(seed):
+    """One hidden layer: cell rows from the precomputed table == normalise_rows of the raw rows
+    (same rows, order, bits and emptiness), with region faces that duplicate walls and each other."""
+    rng = np.random.default_rng(seed)
+    net = random_net(4, (10,), n_state=2, seed=9 + seed)
+    lo, hi = unit_domain(4)
+    H = np.vstack([np.eye(2), -np.eye(2)])
+    regions = [(H, np.array([1.0, 0.5, 0.0, 0.5])), (H, np.array([0.0, 0.5, 1.0, 0.5])),
+               (np.array([[1.0, 0], [2.0, 0]]), np.array([0.2, 0.4]))]
+    fast, slow = CellComplex(net, lo, hi, regions=regions), _generic_complex(net, lo, hi, regions)
+    assert fast._row_table() is not None and fast._row_table()["dup_i"].size > 0
+    pats = [rng.random(fast.n_bits) < 0.5 for _ in range(200)] + [fast.bits_at(z) for z in
+                                                                  lo + (hi - lo) * rng.random((100, 4))]
+    for p in pats:
+        (P1, b1), (P2, b2) = fast.cell_polytope(p), slow.cell_polytope(p)
+        assert np.array_equal(P1.A, P2.A) and np.array_equal(P1.b, P2.b) and np.array_equal(b1, b2)
+        assert P1._infeasible == P2._infeasible
+        c1, r1 = P1.chebyshev_ball()
+        assert np.isclose(r1, P2.chebyshev_ball()[1], atol=1e-12)
+    # and the lazy queries built on them agree
+    for z in lo + (hi - lo) * rng.random((15, 4)):
+        a, b = fast.cell_at(z), slow.cell_at(z)
+        assert a.key == b.key and np.array_equal(a.facet_bits, b.facet_bits)
+        assert [n.key for n in fast.neighbours(a)] == [n.key for n in slow.neighbours(b)]
+
+
+def test_essential_rows_equal_facet_lp_decision():
+    """The cheap certificates (centre projections, crossings towards flipped cells) and minrep
+    decide exactly what the facet LP decides, row by row."""
+    net = random_net(4, (12,), n_state=2, seed=3)
+    lo, hi = unit_domain(4)
+    cx = CellComplex(net, lo, hi, regions=[(np.vstack([np.eye(2), -np.eye(2)]), np.array([0.5, 0.4, 0.1, 0.3]))])
+    n_rows = 0
+    for cell in cx.enumerate()[:60]:
+        full = cell.full_polytope
+        ess = set(full.facets(cx.tol, candidates=cell._crossings)[0].tolist())
+        for i in range(full.n_rows):
+            assert (i in ess) == (full.facet_radius(i)[1] > cx.tol)
+            n_rows += 1
+        # every facet point lies on its hyperplane and inside the polytope
+        idx, pts, rad = full.facets(cx.tol)
+        assert np.allclose(np.einsum("ij,ij->i", full.A[idx], pts), full.b[idx], atol=1e-9)
+        assert np.all(full.contains(pts, tol=1e-9)) and np.all(rad > cx.tol)
+    assert n_rows > 500

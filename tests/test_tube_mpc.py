@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+from agents.abstraction.qp import DenseQP, solve_qp
+
 from agents.abstraction.minimax import robust_gain
 from agents.abstraction.tube_mpc import (TubeMPC, joint_polytope, mrpi_outer, terminal_box,
                                          terminal_from_mode)
@@ -34,6 +36,27 @@ def test_qp_matches_osqp_on_random_instances(seed):
     if sols[0].ok:
         assert np.abs(sols[0].u_bar - sols[1].u_bar).max() < 1e-5
         assert sols[0].cost == pytest.approx(sols[1].cost, rel=1e-6, abs=1e-8)
+
+
+def test_dense_qp_workspace_matches_one_shot_solves():
+    """DenseQP (one DAQP workspace, vectors updated) gives the one-shot solution on a sequence of
+    right-hand sides, and still reports an infeasible one after feasible solves."""
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((6, 6)); H = M @ M.T + np.eye(6)
+    A = rng.standard_normal((10, 6))
+    qp = DenseQP(H, A)
+    lb, ub = -np.ones(6), np.ones(6)
+    for _ in range(5):
+        f, b = rng.standard_normal(6), rng.uniform(0.1, 1.0, 10)
+        r1, r2 = qp.solve(f, b, lb, ub), solve_qp(H, f, A, b, lb, ub)
+        assert r1.status == r2.status == "optimal"
+        assert np.allclose(r1.x, r2.x, atol=1e-10) and r1.objective == pytest.approx(r2.objective)
+    A_inf = A.copy(); A_inf[1] = -A[0]
+    b_bad = np.full(10, 5.0); b_bad[1] = -np.abs(A[0]).sum() - 1.0  # a0 v >= |a0|_1 + 1, |v| <= 1
+    qp2 = DenseQP(H, A_inf)
+    assert qp2.solve(np.zeros(6), np.full(10, 5.0), lb, ub).status == "optimal"
+    assert qp2.solve(np.zeros(6), b_bad, lb, ub).status == "infeasible"
+    assert solve_qp(H, np.zeros(6), A_inf, b_bad, lb, ub).status == "infeasible"
 
 
 def test_infeasible_is_reported_not_raised():
@@ -96,6 +119,29 @@ def test_shortest_horizon_terminal_in_next_cell():
     far = make_mpc(A, B, N=3, eps=0.001, x_box=3.0)
     r = far.solve_transition([-0.9, 0.0], m1, terminal_from_mode(m2), x_ref=[0.5, 0])
     assert r.status == "relaxed" and r.x_bar[-1, 0] > -0.9
+
+
+@pytest.mark.parametrize("hint", [None, 30, 20, 5])
+def test_long_horizon_is_shortened_when_the_tube_outgrows_the_terminal_step(hint):
+    """Regression (benchmark at N = 40): with a barely contracting closed loop (here K = 0) the
+    stage-wise tube grows with the step index, so at long horizons the terminal constraint is only
+    met with slack although shorter horizons meet it exactly; the horizon search must then shorten
+    instead of returning "relaxed"."""
+    A, B, c = double_integrator()
+    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
+    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=30, x_low=[-2, -1.5], x_high=[2, 1.5],
+                  u_low=[-1], u_high=[1], w_bound=[0.002, 0.002], gain=np.zeros((1, 2)))
+    x0, term = [-0.3, 0.0], terminal_from_mode(m2)
+
+    def exact(k):
+        return mpc.solve(x0, [m1] * k, term, x_ref=[0.5, 0], terminal_soft=True).status == "optimal"
+
+    assert not exact(30)                      # the failure mode: relaxed at the full horizon
+    s = mpc.solve_transition(x0, m1, term, x_ref=[0.5, 0], horizon_hint=hint)
+    assert s.status == "optimal" and s.terminal_reached
+    assert exact(s.horizon) and not any(exact(k) for k in range(1, s.horizon))  # the shortest
+    assert m2.contains(np.concatenate([s.x_bar[-1], s.u_terminal]))
 
 
 def test_pwa_mode_sequence_reaches_goal_several_cells_away():

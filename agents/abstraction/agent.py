@@ -212,12 +212,15 @@ class AbstractionAgent:
                            for i in range(1, 1 + len(task.obstacles))] if cfg.refine_regions else []
 
         def tighten_rows(cell):
-            """Rows the tube tightens: domain walls; the face of an obstacle the cell borders (the
-            one bit that keeps it out of that obstacle); with tighten="all" also the neuron facets.
-            Faces between free cells (target faces, other obstacle faces) are not tightened: the
-            union of free cells is free, and tightening them would forbid crossing."""
+            """Rows the tube tightens: domain walls (state walls only under "safety"); the face of
+            an obstacle the cell borders (the one bit that keeps it out of that obstacle); with
+            tighten="all" also the neuron facets. Faces between free cells (target faces, other
+            obstacle faces) are not tightened: the union of free cells is free, and tightening
+            them would forbid crossing."""
             bits, pattern = np.asarray(cell.facet_bits), np.asarray(cell.pattern)
             mask = bits < 0
+            if cfg.tighten == "safety":     # input walls bind the nominal only (tighten_inputs=False)
+                mask &= np.abs(cell.polytope.A[:, :n]).sum(1) > 0
             if cfg.tighten == "all":
                 mask |= (bits >= 0) & (bits < n_neurons)
             for group in obstacle_groups:

@@ -110,13 +110,14 @@ _C_CACHE: dict[int, np.ndarray] = {}
 _LO_CACHE: dict[int, np.ndarray] = {}
 
 
-def chebyshev_form(A, b, r_max: float = 1e6) -> tuple[np.ndarray, np.ndarray]:
-    """Rows [a_i, ||a_i||] and r <= r_max, ready for :func:`chebyshev_ball_form` (hot paths)."""
+def chebyshev_form(A, b, r_max: float = 1e6, norms=None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows [a_i, ||a_i||] and r <= r_max, ready for :func:`chebyshev_ball_form` (hot paths);
+    `norms` (precomputed ||a_i||) skips the norm computation."""
     A = np.asarray(A, dtype=float)
     d = A.shape[1]
     Ac = np.empty((A.shape[0] + 1, d + 1))
     Ac[:-1, :d] = A
-    Ac[:-1, d] = np.linalg.norm(A, axis=1)
+    Ac[:-1, d] = np.linalg.norm(A, axis=1) if norms is None else norms
     Ac[-1, :d] = 0.0
     Ac[-1, d] = 1.0
     bc = np.empty(A.shape[0] + 1)

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import lp
 from .network import ReLUNetwork
-from .polytope import HPolytope, normalise_rows
+from .polytope import ZERO_ROW, HPolytope, normalise_rows
 
 
 def pattern_key(pattern) -> str:
@@ -111,10 +111,34 @@ class Cell:
         if self._ess is None:
             full = self.full_polytope
             full._ball = self._ballc()
-            idx, pts, rad = full.facets(self._cx.tol)
+            idx, pts, rad = full.facets(self._cx.tol, candidates=self._crossings)
             poly = full.essential(self._cx.tol)
             self._ess = (poly, self._bits[idx], pts, rad)
         return self._ess
+
+    def _crossings(self, rows) -> np.ndarray:
+        """Facet candidates for `rows` of the full polytope (see HPolytope.facets): for a bit row,
+        where the segment from this cell's Chebyshev centre to that of the cell with the bit
+        flipped (built and cached here, as neighbours() would) crosses the row's hyperplane.
+        The flipped cell keeps every other row, so the hull of both balls meets the hyperplane in a
+        facet ball of radius >= min(both radii) > tol.  NaN where the flipped pattern is empty."""
+        full, bits = self._full, self._bits
+        c = self.centre
+        X = np.full((len(rows), c.size), np.nan)
+        for k, i in enumerate(rows):
+            bit = bits[i]
+            if bit < 0:
+                continue
+            q = self.pattern.copy()
+            q[bit] = ~q[bit]
+            nb = self._cx.cell(q)
+            if nb is None:
+                continue
+            w = nb.centre - c
+            den = float(full.A[i] @ w)
+            if den > 0:
+                X[k] = c + ((full.b[i] - full.A[i] @ c) / den) * w
+        return X
 
     @property
     def polytope(self) -> HPolytope:
@@ -203,6 +227,7 @@ class CellComplex:
         wall_A = np.vstack([np.eye(d), -np.eye(d)])
         self._walls = (wall_A, np.r_[upper, -lower])
         self._row_bits = np.r_[np.full(2 * d, -1), np.arange(self.n_bits)]
+        self._table = False     # fixed-hyperplane row data, built on first use (_row_table)
 
     # ------------------------------------------------------------------ bits and hyperplanes
     def bit_hyperplanes(self, pattern) -> tuple[np.ndarray, np.ndarray]:
@@ -235,6 +260,9 @@ class CellComplex:
         """All rows of the cell of `pattern` (walls first, then bits), normalised and deduplicated,
         with the bit each row comes from (-1: domain wall)."""
         p = self._check_pattern(pattern)
+        table = self._row_table()
+        if table is not None:
+            return self._fixed_cell_polytope(p, table)
         S, s0 = self.bit_hyperplanes(p)
         sign = np.where(p, -1.0, 1.0)
         A = np.vstack([self._walls[0], sign[:, None] * S])
@@ -245,6 +273,68 @@ class CellComplex:
         const = np.linalg.norm(S, axis=1) <= 1e-12
         infeasible |= bool(np.any(p[const] != (s0[const] >= 0)))
         return HPolytope(An, bn, normalised=True, infeasible=infeasible), bits[src]
+
+    def _row_table(self):
+        """Pattern-independent row data, or None.  With one hidden layer every bit's hyperplane
+        S_k z + s0_k is fixed (eq. 19 has no earlier layer), so a cell's rows are the fixed unit
+        rows [walls; S/||S||] with signs flipped by its pattern: normalising, the Gram matrix and
+        the projected norms are computed once here (normalise_rows of a sign-flipped row set gives
+        the sign-flipped rows, exactly: negation commutes with every floating-point operation
+        used).  Only duplicate merging (which depends on the relative signs) is left per pattern."""
+        if self._table is not False:
+            return self._table
+        self._table = None
+        d = self.dim
+        if len(self.network.layer_sizes) != 1 or 2 * d + self.n_bits > 400:
+            return None
+        S, s0 = self.bit_hyperplanes(np.zeros(self.n_bits, dtype=bool))
+        A0 = np.vstack([self._walls[0], S])
+        b0 = np.concatenate([self._walls[1], -s0])
+        nrm = np.linalg.norm(A0, axis=1)
+        if not np.all(np.isfinite(b0)):
+            return None
+        keep = np.flatnonzero(nrm > ZERO_ROW)
+        N = A0[keep] / nrm[keep, None]
+        nb = b0[keep] / nrm[keep]
+        G = N @ N.T
+        iu, ju = np.nonzero(np.triu(np.abs(G) > 1.0 - 1e-14, 1))   # rows that may be duplicates
+        const_bits = np.flatnonzero(np.linalg.norm(S, axis=1) <= 1e-12)
+        rb = self._row_bits[keep]
+        self._table = dict(N=N, nb=nb, bits=rb, bit_rows=np.flatnonzero(rb >= 0), row_bit=rb[rb >= 0],
+                           norms=np.linalg.norm(N, axis=1), pn=np.sqrt(np.maximum(1.0 - G ** 2, 0.0)),
+                           dup_i=iu, dup_j=ju, dup_g=G[iu, ju], const_bits=const_bits,
+                           const_s0=s0[const_bits], all_rows=np.arange(keep.size))
+        return self._table
+
+    def _fixed_cell_polytope(self, p: np.ndarray, t: dict) -> tuple[HPolytope, np.ndarray]:
+        """cell_polytope for fixed hyperplanes (see :meth:`_row_table`): same rows, same order."""
+        sg = np.ones(t["nb"].size)
+        sg[t["bit_rows"]] = np.where(p[t["row_bit"]], -1.0, 1.0)
+        A = t["N"] * sg[:, None]
+        b = t["nb"] * sg
+        sel = t["all_rows"]
+        if t["dup_i"].size:     # normalise_rows' rule: of duplicate rows keep the tightest (first on ties)
+            i, j = t["dup_i"], t["dup_j"]
+            dup = sg[i] * sg[j] * t["dup_g"] > 1.0 - 1e-14
+            if dup.any():
+                i, j = i[dup], j[dup]
+                lose = np.where(b[j] < b[i], i, j)      # i < j: on a tie j loses
+                drop = np.zeros(sel.size, dtype=bool)
+                drop[lose] = True
+                sel = np.flatnonzero(~drop)
+                A, b = A[sel], b[sel]
+        infeasible = False
+        cb = t["const_bits"]
+        if cb.size:             # constant bit: 0 <= -+s0 must hold, and bit 1 iff s0 >= 0
+            pc, s0 = p[cb], t["const_s0"]
+            infeasible = bool(np.any(np.where(pc, s0 < 0, s0 > 0)) or np.any(pc != (s0 >= 0)))
+        poly = HPolytope(A, b, normalised=True, infeasible=infeasible)
+        if sel is t["all_rows"]:
+            poly.with_row_data(t["norms"], t["pn"])
+        else:
+            pn = t["pn"]
+            poly.with_row_data(t["norms"][sel], lambda: pn[np.ix_(sel, sel)])
+        return poly, t["bits"][sel]
 
     # ------------------------------------------------------------------ lazy queries
     def cell(self, pattern) -> Cell | None:

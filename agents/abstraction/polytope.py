@@ -69,6 +69,19 @@ class HPolytope:
         self.dim = self.A.shape[1]
         self._ball = None
         self._facets = None      # (essential indices, facet points, facet radii)
+        # optional precomputed row data (set by CellComplex for fixed hyperplanes, see
+        # `with_row_data`): row norms ||a_i|| and pn[i, j] = ||a_j - (a_j.a_i) a_i||
+        self._norms = None
+        self._pn = None
+
+    def with_row_data(self, norms=None, pn=None) -> "HPolytope":
+        """Attach precomputed row norms (Chebyshev form) and projected norms pn (facet tests).
+
+        They must equal what this class would compute from A (np.linalg.norm(A, axis=1) and
+        sqrt(max(1 - (A A^T)^2, 0))); the caller vouches for that.  `pn` may be a zero-argument
+        function (evaluated only if the facets are asked for)."""
+        self._norms, self._pn = norms, pn
+        return self
 
     @classmethod
     def from_box(cls, lower, upper) -> "HPolytope":
@@ -96,7 +109,7 @@ class HPolytope:
             elif self.n_rows == 0:
                 self._ball = (np.zeros(self.dim), np.inf)
             else:
-                self._ball = lp.chebyshev_ball_form(*lp.chebyshev_form(self.A, self.b))
+                self._ball = lp.chebyshev_ball_form(*lp.chebyshev_form(self.A, self.b, norms=self._norms))
         return self._ball
 
     def is_empty(self, tol: float = 1e-7) -> bool:
@@ -144,14 +157,29 @@ class HPolytope:
         """Chebyshev ball of facet i inside its hyperplane: max r s.t. a_i z = b_i and
         a_j z + r ||a_j - (a_j.a_i) a_i|| <= b_j (j != i).  Radius > tol iff row i is a facet."""
         a = self.A[i]
-        others = np.delete(np.arange(self.n_rows), i)
-        Ao, bo = self.A[others], self.b[others]
+        others = np.arange(self.n_rows) != i
+        Ao = self.A[others]
         proj = np.linalg.norm(Ao - np.outer(Ao @ a, a), axis=1)
-        return lp.chebyshev_ball_eq(Ao, bo, proj, a, self.b[i])
+        return lp.chebyshev_ball_eq(Ao, self.b[others], proj, a, self.b[i])
 
-    def facets(self, tol: float = 1e-7):
+    def facets(self, tol: float = 1e-7, candidates=None):
         """(indices, points, radii) of the essential rows, each with a point of its facet's relative
-        interior and the facet's in-hyperplane Chebyshev radius (> tol).  Cached."""
+        interior and the facet's in-hyperplane Chebyshev radius (> tol).  Cached.
+
+        Row i is essential iff its facet LP (:meth:`facet_radius`, LP (A.2) made exact) has radius
+        > tol.  Cheap exact filters decide most rows first:
+
+        1. certificate: a point X on hyperplane i with in-hyperplane slack
+           rho = min_{j != i} (b_j - a_j X) / ||a_j - (a_j.a_i) a_i|| > tol proves row i essential
+           (the ball of radius rho around X in the hyperplane lies in the polytope, so the LP's
+           radius is >= rho).  First candidate: the Chebyshev centre's projection onto hyperplane i;
+        2. DAQP's `minrep` for (strongly) redundant rows;
+        3. `candidates(rows) -> X` (optional, from the caller): one candidate point per open row
+           (NaN: none), moved onto its hyperplane and checked as in 1 (CellComplex passes the
+           crossing of the segment between this cell's and the flipped cell's Chebyshev centres:
+           it lies on a facet ball of radius >= the smaller of the two radii);
+        4. the facet LP for what is left (it alone can say "not a facet").
+        """
         if self._facets is not None:
             return self._facets
         m, d = self.A.shape
@@ -160,29 +188,43 @@ class HPolytope:
             self._facets = (np.arange(m), np.zeros((m, d)), np.zeros(m))   # empty: nothing is decided
             return self._facets
         A, b = self.A, self.b
-        G = A @ A.T
-        # (1) fast certificate: project the centre onto each hyperplane; if the projection keeps an
-        #     in-facet slack > tol from every other row, the row is a facet (no LP).
+        pn = self._pn() if callable(self._pn) else self._pn
+        if pn is None:
+            G = A @ A.T
+            pn = np.sqrt(np.maximum(1.0 - G ** 2, 0.0))       # ||a_j - (a_j.a_i) a_i||
         s = b - A @ centre                                # slack of the centre, >= radius
         P = centre[None, :] + s[:, None] * A              # projections, row i on hyperplane i
-        slack = b[None, :] - P @ A.T                      # slack[i, j] of projection i w.r.t. row j
-        pn = np.sqrt(np.maximum(1.0 - G ** 2, 0.0))       # ||a_j - (a_j.a_i) a_i||
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rho = np.where(pn > 1e-12, slack / pn, np.where(slack >= -1e-12, np.inf, -np.inf))
-        np.fill_diagonal(rho, np.inf)
-        rho = rho.min(axis=1)
+        rho = _in_facet_radius(A, b, pn, P, np.arange(m))
         certain = rho > tol
-        # (2) DAQP minrep drops strongly redundant rows; (3) exact facet LP for the rest.
-        redundant = lp.redundant_rows(A, b) & ~certain
-        idx, pts, rad = [], [], []
-        for i in range(m):
-            if certain[i]:
-                idx.append(i); pts.append(P[i]); rad.append(rho[i])
-            elif not redundant[i]:
-                p, r = self.facet_radius(i)
-                if r > tol:
-                    idx.append(i); pts.append(p); rad.append(r)
-        self._facets = (np.array(idx, dtype=int), np.array(pts).reshape(-1, d), np.array(rad))
+        pts, rad = P, rho
+        # (2) DAQP minrep drops strongly redundant rows
+        open_ = np.flatnonzero(~certain)
+        if open_.size:
+            redundant = lp.redundant_rows(A, b) & ~certain
+            open_ = np.flatnonzero(~certain & ~redundant)
+        if open_.size and candidates is not None:         # (3) the caller's candidate points
+            X = np.asarray(candidates(open_), dtype=float).reshape(open_.size, d)
+            has = ~np.isnan(X).any(axis=1)
+            if np.any(has):
+                rows = open_[has]
+                X = X[has]
+                X -= ((np.einsum("ij,ij->i", X, A[rows]) - b[rows]))[:, None] * A[rows]   # onto hyperplane
+                r = _in_facet_radius(A, b, pn, X, rows)
+                ok = r > tol
+                pts, rad = pts.copy(), rad.copy()
+                pts[rows[ok]], rad[rows[ok]] = X[ok], r[ok]
+                certain[rows[ok]] = True
+                open_ = np.flatnonzero(~certain & ~redundant)
+        ess = certain.copy()
+        for i in open_:                                   # (3) exact facet LP
+            p, r = self.facet_radius(int(i))
+            if r > tol:
+                ess[i] = True
+                if pts is P:
+                    pts, rad = pts.copy(), rad.copy()
+                pts[i], rad[i] = p, r
+        idx = np.flatnonzero(ess)
+        self._facets = (idx, pts[idx], rad[idx])
         return self._facets
 
     def essential_indices(self, tol: float = 1e-7) -> np.ndarray:
@@ -225,3 +267,15 @@ class HPolytope:
             return 0.0
         x, y = V[:, 0], V[:, 1]
         return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _in_facet_radius(A, b, pn, X, rows) -> np.ndarray:
+    """In-hyperplane Chebyshev slack of points X[k] on hyperplane rows[k]:
+    min_{j != rows[k]} (b_j - a_j X_k) / pn[rows[k], j] (+-inf where pn vanishes)."""
+    slack = b[None, :] - X @ A.T
+    p = pn[rows]
+    flat = p <= 1e-12                                     # parallel rows: a sign test only
+    r = slack / np.where(flat, 1.0, p)
+    r[flat] = np.where(slack[flat] >= -1e-12, np.inf, -np.inf)
+    r[np.arange(rows.size), rows] = np.inf
+    return r.min(axis=1)

@@ -6,9 +6,17 @@ Problem form (dense, convex):
     subject to  A v <= b,   lb <= v <= ub.
 
 Back-ends: ``"daqp"`` (dual active-set, fast for the small condensed QPs of tube-MPC; the default)
-and ``"osqp"`` (ADMM, tight tolerances + polish; used for cross-checks).  Every status check of the
-control code goes through :class:`QPResult.status`, one of ``"optimal"``, ``"infeasible"``,
-``"unbounded"``, ``"max_iter"``, ``"inaccurate"``, ``"error"``.
+and ``"osqp"`` (ADMM, tight tolerances + polish; used for cross-checks).
+
+:class:`DenseQP` holds a QP whose H and A are fixed while f, b, lb, ub change (the condensed
+tube-MPC QP of one mode sequence, re-solved every control step): with DAQP it keeps one solver
+workspace, so the factorisation of H and the constraint transform are done once (a one-shot
+``daqp.solve`` spends ~90% of its time there); each solve starts from an empty active set, as a
+one-shot solve does (a warm start from the previous active set was tried and rejected: DAQP 0.11
+then reported "optimal" for an infeasible QP).
+
+Every status check of the control code goes through :class:`QPResult.status`, one of
+``"optimal"``, ``"infeasible"``, ``"unbounded"``, ``"max_iter"``, ``"inaccurate"``, ``"error"``.
 """
 from __future__ import annotations
 
@@ -61,11 +69,17 @@ def _as_problem(H, f, A, b, lb, ub):
     return H, f, A, b, lb, ub
 
 
+def _daqp_bounds(b, lb, ub):
+    """DAQP's stacked bounds: simple bounds on v first, then the rows of A (upper only)."""
+    bupper = np.concatenate([np.minimum(ub, _INF), np.minimum(b, _INF)])
+    blower = np.concatenate([np.maximum(lb, -_INF), np.full(b.size, -_INF)])
+    return bupper, blower
+
+
 def _solve_daqp(H, f, A, b, lb, ub, x0):
     import daqp
 
-    bupper = np.concatenate([np.minimum(ub, _INF), np.minimum(b, _INF)])
-    blower = np.concatenate([np.maximum(lb, -_INF), np.full(b.size, -_INF)])
+    bupper, blower = _daqp_bounds(b, lb, ub)
     sense = np.zeros(bupper.size, dtype=np.int32)
     kw = {}
     if x0 is not None:
@@ -133,3 +147,65 @@ def solve_qp(H, f, A=None, b=None, lb=None, ub=None, *, solver: str = "daqp", x0
         status, x = "error", None
     return QPResult(status, x, obj if x is not None else np.inf, it, solver,
                     time.perf_counter() - t0, raw)
+
+
+class DenseQP:
+    """``min 0.5 v'Hv + f'v  s.t.  A v <= b, lb <= v <= ub`` with H and A fixed across solves.
+
+    ``solve(f, b, lb, ub)`` returns a :class:`QPResult` like :func:`solve_qp` (same statuses, never
+    raises for solver failures).  DAQP: one workspace (``daqp.Model``) set up at the first solve and
+    updated with the new vectors afterwards, each solve cold-started (empty active set).  A primal warm start ``x0`` or the ``"osqp"`` back-end use
+    :func:`solve_qp`.  Not thread-safe (one workspace); copies drop the workspace.
+    """
+
+    def __init__(self, H, A, *, solver: str = "daqp"):
+        if solver not in ("daqp", "osqp"):
+            raise ValueError(f"unknown QP solver {solver!r} (use 'daqp' or 'osqp')")
+        self.H = np.ascontiguousarray(H, dtype=float)
+        nv = self.H.shape[0]
+        if self.H.shape != (nv, nv):
+            raise ValueError(f"H must be square, got shape {self.H.shape}")
+        self.A = np.ascontiguousarray(np.zeros((0, nv)) if A is None else A, dtype=float).reshape(-1, nv)
+        self.solver = solver
+        self._model = None
+        self._sense = None
+        self._oneshot = solver != "daqp"
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_model"] = None
+        return state
+
+    def solve(self, f, b, lb, ub, x0=None) -> QPResult:
+        if self._oneshot or x0 is not None:
+            return solve_qp(self.H, f, self.A, b, lb, ub, solver=self.solver, x0=x0)
+        import daqp
+
+        f = np.ascontiguousarray(f, dtype=float)
+        if np.any(lb > ub):
+            return QPResult("infeasible", None, np.inf, 0, "daqp", 0.0, "lb>ub")
+        bupper, blower = _daqp_bounds(b, lb, ub)
+        t0 = time.perf_counter()
+        try:
+            if self._model is None:
+                self._sense = np.zeros(bupper.size, dtype=np.int32)
+                model = daqp.Model()
+                flag, _ = model.setup(self.H, f, self.A, bupper, blower, self._sense.copy())
+                if flag < 0:  # e.g. H not positive definite: one-shot solves from now on
+                    self._oneshot = True
+                    return solve_qp(self.H, f, self.A, b, lb, ub, solver="daqp")
+                self._model = model
+            else:
+                # cold start (empty active set) every solve: DAQP 0.11's warm start from the
+                # previous active set was measured to report "optimal" for an infeasible QP
+                self._model.update(f=f, bupper=bupper, blower=blower, sense=self._sense.copy())
+            x, fval, flag, info = self._model.solve()
+        except Exception as exc:  # solver crashed: report, never propagate
+            self._model = None
+            return QPResult("error", None, np.inf, 0, "daqp", time.perf_counter() - t0, repr(exc))
+        status = _DAQP_STATUS.get(int(flag), "error")
+        x = np.array(x, dtype=float) if status == "optimal" else None
+        if x is not None and not np.all(np.isfinite(x)):
+            status, x = "error", None
+        return QPResult(status, x, float(fval) if x is not None else np.inf,
+                        int(info.get("iterations", -1)), "daqp", time.perf_counter() - t0, int(flag))

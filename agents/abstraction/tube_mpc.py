@@ -56,7 +56,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .qp import solve_qp
+from .qp import DenseQP
 
 __all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
            "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
@@ -326,6 +326,9 @@ class TubeMPC:
         # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
         Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
         Fr = np.zeros((nv, n)); Fu = np.zeros((nv, m))
+        # constant part of J (33): sum_i ||S_i x0 + d_i - x_r||^2_{W_i}, as a quadratic in (x0, x_r)
+        cSS = np.zeros((n, n)); cSd = np.zeros(n); cSW = np.zeros((n, n)); cdW = np.zeros(n)
+        cdd = 0.0
         for i in range(1, Nt + 1):
             Wt = self.P if i == Nt else self.Q
             TW = T[i].T @ Wt
@@ -333,6 +336,11 @@ class TubeMPC:
             Fx += TW @ S[i]
             fc += TW @ d[i]
             Fr -= TW
+            SW = S[i].T @ Wt
+            cSS += SW @ S[i]; cSd += SW @ d[i]; cSW += SW
+            dW = Wt @ d[i]
+            cdW += dW; cdd += float(d[i] @ dW)
+        cWsum = (Nt - 1) * self.Q + self.P
         for i in range(Nt + (1 if joint_T else 0)):
             sl = slice(i * m, (i + 1) * m)
             Hc[sl, sl] += self.R
@@ -434,14 +442,25 @@ class TubeMPC:
                 KPhi[sl] = 0.0
             lb[sl] = self.u_low + ti
             ub[sl] = self.u_high - ti
-        return dict(lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
+        const = dict(SS=cSS, Sd=cSd, SW=cSW, dW=cdW, dd=cdd, W=cWsum,
+                     R=(Nt + (1 if joint_T else 0)) * self.R)
+        return dict(qp=DenseQP(Hc, Gm, solver=self.solver), const=const,
+                    S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
+                    lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
                     Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
                     lb=lb, ub=ub, fixed=Zfix is not None, Zfix=Zfix, joint_T=joint_T, Ks=Ks)
 
-    def _problem(self, modes, terminal, cell_constraints, soft):
-        key = (tuple(mode_key(md) for md in modes),
-               None if terminal is None else (terminal.key if terminal.key is not None else id(terminal)),
-               bool(cell_constraints), bool(soft))
+    @staticmethod
+    def _key(mode_keys, terminal, cell_constraints, soft):
+        """QP cache key: the mode sequence, the terminal set and the two flags (not x0, the
+        references or E_0, which enter the vectors only)."""
+        return (mode_keys,
+                None if terminal is None else (terminal.key if terminal.key is not None else id(terminal)),
+                bool(cell_constraints), bool(soft))
+
+    def _problem(self, modes, terminal, cell_constraints, soft, key=None):
+        if key is None:
+            key = self._key(tuple(mode_key(md) for md in modes), terminal, cell_constraints, soft)
         prob = self._cache.get(key)
         if prob is None:
             Zfix = self._use_fixed(modes)
@@ -455,6 +474,12 @@ class TubeMPC:
         x_ref = np.zeros(self.n) if x_ref is None else _vec(x_ref, self.n, "x_ref")
         u_ref = np.zeros(self.m) if u_ref is None else _vec(u_ref, self.m, "u_ref")
         return x_ref, u_ref
+
+    def _error_gens(self, error_set):
+        """Generators (n x q, q >= 1) of E_0, or None for E_0 = {0}."""
+        if error_set is None or not np.size(error_set):
+            return None
+        return np.asarray(error_set, float).reshape(self.n, -1)
 
     def solve(self, x0, modes: Sequence, terminal: Terminal | None = None, x_ref=None, u_ref=None,
               error_set: np.ndarray | None = None, cell_constraints: bool = True,
@@ -472,30 +497,31 @@ class TubeMPC:
         if not modes:
             raise ValueError("modes must hold at least one mode")
         prob = self._problem(modes, terminal, cell_constraints, terminal_soft)
+        return self._solve(prob, x0, modes, terminal, x_ref, u_ref, self._error_gens(error_set),
+                           warm, t_start)
+
+    def _solve(self, prob, x0, modes, terminal, x_ref, u_ref, G0, warm, t_start) -> MPCSolution:
+        """``solve`` on a built problem with checked vectors (G0: ``_error_gens``)."""
         Nt, nv, nu, m = prob["Nt"], prob["nv"], prob["nu"], self.m
         t = prob["t0"]
         box = prob["box0"]
-        if error_set is not None and not prob["fixed"]:
-            G0 = np.asarray(error_set, float).reshape(self.n, -1)
-            if G0.shape[1]:
-                t = t + np.abs(prob["M0"] @ G0).sum(1)
-                box = box + np.abs(np.einsum("ijk,kq->ijq", prob["Phi"], G0)).sum(2)
         lb, ub = prob["lb0"], prob["ub0"]
-        if error_set is not None and not prob["fixed"] and np.size(error_set):
-            ti = np.abs(prob["KPhi"] @ np.asarray(error_set, float).reshape(self.n, -1)).sum(1)
+        if G0 is not None and not prob["fixed"]:
+            t = t + np.abs(prob["M0"] @ G0).sum(1)
+            box = box + np.abs(prob["Phi"] @ G0).sum(2)
+            ti = np.abs(prob["KPhi"] @ G0).sum(1)
             lb, ub = lb.copy(), ub.copy()
-            lb[:prob["nu"]] += ti
-            ub[:prob["nu"]] -= ti
+            lb[:nu] += ti
+            ub[:nu] -= ti
         f = prob["Fx"] @ x0 + prob["fc"] + prob["Fr"] @ x_ref + prob["Fu"] @ u_ref
         b = prob["g"] - t - prob["Gx"] @ x0
-        res = solve_qp(prob["H"], f, prob["G"], b, lb, ub, solver=self.solver, x0=warm)
+        res = prob["qp"].solve(f, b, lb, ub, x0=warm)
         sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, Nt,
                           tube_halfwidth=box, tightening=t, row_step=prob["rstep"],
                           qp_iterations=res.iterations, qp_solves=1, qp_status=res.status)
         if res.ok:
             v = res.x
-            xs = np.einsum("ijk,k->ij", prob["S"], x0) + np.einsum("ijk,k->ij", prob["T"], v) + prob["d"]
-            sol.x_bar = xs
+            sol.x_bar = (prob["S2"] @ x0 + prob["T2"] @ v + prob["d2"]).reshape(Nt + 1, self.n)
             sol.u_bar = v[:Nt * m].reshape(Nt, m)
             sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
             sol.terminal_slack = float(v[nu]) if nv > nu else 0.0
@@ -507,17 +533,14 @@ class TubeMPC:
         sol.solve_time = time.perf_counter() - t_start
         return sol
 
-    def _const(self, prob, x0, x_ref, u_ref) -> float:
+    @staticmethod
+    def _const(prob, x0, x_ref, u_ref) -> float:
         """The cost's terms that do not depend on the decision variables, so that ``cost`` is
         J of (33) itself (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum
-        ||u_ref||^2_R over the input blocks."""
-        Nt = prob["Nt"]
-        total = 0.0
-        for i in range(1, Nt + 1):
-            e = prob["S"][i] @ x0 + prob["d"][i] - x_ref
-            total += e @ (self.P if i == Nt else self.Q) @ e
-        blocks = Nt + (1 if prob["joint_T"] else 0)
-        return float(total + blocks * (u_ref @ self.R @ u_ref))
+        ||u_ref||^2_R over the input blocks (quadratic forms precomputed by ``_build``)."""
+        c = prob["const"]
+        return float(x0 @ (c["SS"] @ x0 + 2.0 * (c["Sd"] - c["SW"] @ x_ref)) + c["dd"]
+                     - 2.0 * (c["dW"] @ x_ref) + x_ref @ (c["W"] @ x_ref) + u_ref @ (c["R"] @ u_ref))
 
     # ------------------------------------------------------------ paper form with horizon search
     def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
@@ -531,38 +554,60 @@ class TubeMPC:
         N = self.N
         h = N if horizon_hint is None else int(min(max(horizon_hint, 1), N))
         results: dict[int, MPCSolution] = {}
+        x0 = _vec(x0, self.n, "x0")
+        x_ref, u_ref = self._refs(x_ref, u_ref)
+        G0 = self._error_gens(error_set)
+        mk = mode_key(mode)
 
         def run(k):
             if k not in results:
-                results[k] = self.solve(x0, [mode] * k, terminal, x_ref, u_ref, error_set,
-                                        cell_constraints=True, terminal_soft=True)
+                t1 = time.perf_counter()
+                modes = [mode] * k
+                prob = self._problem(modes, terminal, True, True,
+                                     key=self._key((mk,) * k, terminal, True, True))
+                results[k] = self._solve(prob, x0, modes, terminal, x_ref, u_ref, G0, None, t1)
             return results[k]
 
-        best = None
-        s = run(h)
-        if s.status == "optimal":
-            best = s
-            k = h - 1
+        def walk_down(k, best):
+            # from an exact solution at k + 1: the shortest exact horizon below it
             while k >= 1:
                 s2 = run(k)
                 if s2.status != "optimal":
                     break
-                best = s2
-                k -= 1
+                best, k = s2, k - 1
+            return best
+
+        best = None
+        s = run(h)
+        if s.status == "optimal":
+            best = walk_down(h - 1, s)
         elif s.status == "relaxed":
-            k = h + 1
-            last_ok = s
-            while k <= N:
+            # Slack > 0 at h has two causes: the next cell is out of reach in h steps (slack falls
+            # with the horizon: lengthen), or the tube, growing with the step index, has made the
+            # terminal step unreachable (slack rises with the horizon: shorten).  Lengthen while
+            # the slack does not rise, then shorten while it does not rise.
+            prev = s
+            for k in range(h + 1, N + 1):
                 s2 = run(k)
                 if s2.status == "optimal":
                     best = s2
                     break
-                if not s2.ok:
+                if not s2.ok or s2.terminal_slack > prev.terminal_slack + self.terminal_tol:
                     break
-                last_ok = s2
-                k += 1
+                prev = s2
             if best is None:
-                best = last_ok
+                prev = s
+                for k in range(h - 1, 0, -1):
+                    s2 = run(k)
+                    if s2.status == "optimal":
+                        best = walk_down(k - 1, s2)
+                        break
+                    if not s2.ok or s2.terminal_slack > prev.terminal_slack + self.terminal_tol:
+                        break
+                    prev = s2
+            if best is None:  # no exact horizon: the relaxed one closest to the terminal set
+                relaxed = [r for r in results.values() if r.status == "relaxed"]
+                best = min(relaxed, key=lambda r: (r.terminal_slack, -r.horizon))
         else:  # infeasible at h: the state must leave sooner
             k = h - 1
             while k >= 1:
@@ -571,8 +616,6 @@ class TubeMPC:
                     best = s2
                     break
                 k -= 1
-            if best is not None and best.status == "relaxed":
-                pass
         if best is None:
             best = s
         else:
