@@ -6,14 +6,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from types import SimpleNamespace
 
-import numpy as np
+# Small matrices everywhere: multi-threaded OpenBLAS only adds overhead, and on a busy machine a
+# lot of it (a scipy DARE took ~80 ms instead of ~1 ms). One thread, as evaluate.py; before numpy.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from agents.abstraction.controller import HybridController
-from agents.abstraction.minimax import robust_gain, solve_gare
-from agents.abstraction.tube_mpc import TubeMPC, terminal_from_mode
+import numpy as np  # noqa: E402
+
+from agents.abstraction.controller import HybridController  # noqa: E402
+from agents.abstraction.minimax import robust_gain, solve_gare  # noqa: E402
+from agents.abstraction.tube_mpc import TubeMPC, terminal_from_mode  # noqa: E402
 
 
 def vehicle_cell(theta=0.3, v=0.8, dt=0.05):
@@ -99,7 +105,8 @@ def main():
     for N in (10, 20, 40):
         res["controller"].append(bench_controller(N, args.steps, "daqp"))
     res["controller"].append(bench_controller(20, min(args.steps, 300), "osqp"))
-    res["note"] = "wall-clock on a shared 2-core machine; single run"
+    res["note"] = ("wall-clock on a shared 2-core machine; single run; "
+                   f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     if args.json:
         print(json.dumps(res, indent=1))
     else:

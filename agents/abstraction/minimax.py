@@ -116,9 +116,12 @@ def _check_system(A, B, Q, R, gamma=None, alpha=None):
 
 
 def _aug(B, R, gamma):
+    """Augmented input [u, w]: B_a = [B I], R_a = diag(R, -gamma^2 I)."""
     n, m = B.shape
     Ba = np.hstack([B, np.eye(n)])
-    Ra = sla.block_diag(R, -gamma ** 2 * np.eye(n))
+    Ra = np.zeros((m + n, m + n))
+    Ra[:m, :m] = R
+    Ra[m:, m:] = -gamma ** 2 * np.eye(n)
     return Ba, Ra
 
 
@@ -132,6 +135,10 @@ def _gains(A, Ba, Ra, P, alpha, m):
 def gare_residual(A, B, Q, R, gamma, alpha, P) -> float:
     """Relative residual of the GARE (36): ||P - rhs(P)||_F / max(1, ||P||_F)."""
     A, B, Q, R = _check_system(A, B, Q, R, gamma, alpha)
+    return _gare_residual(A, B, Q, R, gamma, alpha, P)
+
+
+def _gare_residual(A, B, Q, R, gamma, alpha, P) -> float:
     Ba, Ra = _aug(B, R, gamma)
     M = Ra + alpha * Ba.T @ P @ Ba
     G = alpha * Ba.T @ P @ A
@@ -146,6 +153,10 @@ def _rho(M):
 def discounted_lqr(A, B, Q, R, alpha=1.0):
     """Discounted LQR: P = Q + alpha A'PA - alpha^2 A'PB(R + alpha B'PB)^{-1} B'PA; u = -K x."""
     A, B, Q, R = _check_system(A, B, Q, R, None, alpha)
+    return _discounted_lqr(A, B, Q, R, alpha)
+
+
+def _discounted_lqr(A, B, Q, R, alpha):
     s = np.sqrt(alpha)
     P = sla.solve_discrete_are(s * A, s * B, Q, R)
     P = 0.5 * (P + P.T)
@@ -164,7 +175,7 @@ def _policy_iteration(A, B, Q, R, gamma, alpha, max_iter, tol, K0):
     n, m = B.shape
     Ba, Ra = _aug(B, R, gamma)
     if K0 is None:
-        K_e, _ = discounted_lqr(A, B, Q, R, alpha)
+        K_e, _ = _discounted_lqr(A, B, Q, R, alpha)
     else:
         K_e = np.asarray(K0, dtype=float).reshape(m, n)
     K_w = np.zeros((n, n))
@@ -218,7 +229,7 @@ def _feasible(A, B, Q, R, gamma, alpha, tol=1e-8):
         _, _, c50, c51, rho_g = _analyse(A, B, Q, R, gamma, alpha, P)
     except np.linalg.LinAlgError:
         return False
-    if gare_residual(A, B, Q, R, gamma, alpha, P) > 1e-6:
+    if _gare_residual(A, B, Q, R, gamma, alpha, P) > 1e-6:
         return False
     return c50 > tol and c51 > tol and rho_g < 1.0
 
@@ -261,6 +272,11 @@ def solve_gare(A, B, Q, R, gamma, alpha, method="policy_iteration", max_iter=100
     A, B, Q, R = _check_system(A, B, Q, R, gamma, alpha)
     if method not in ("policy_iteration", "direct"):
         raise ValueError(f"method must be 'policy_iteration' or 'direct', got {method!r}")
+    return _solve_gare(A, B, Q, R, gamma, alpha, method, max_iter, tol, K0, check)
+
+
+def _solve_gare(A, B, Q, R, gamma, alpha, method, max_iter=100, tol=1e-12, K0=None, check=True):
+    """``solve_gare`` on checked arrays."""
     n, m = B.shape
     P, it, converged, why = None, 0, False, ""
     if method == "direct":
@@ -290,7 +306,7 @@ def solve_gare(A, B, Q, R, gamma, alpha, method="policy_iteration", max_iter=100
         return GareSolution(P, np.full((m, n), np.nan), np.full((n, n), np.nan), it, np.inf,
                             -np.inf, -np.inf, np.inf, np.inf, False, method, gamma, alpha)
     K_e, K_w, c50, c51, rho_g = _analyse(A, B, Q, R, gamma, alpha, P)
-    res = gare_residual(A, B, Q, R, gamma, alpha, P)
+    res = _gare_residual(A, B, Q, R, gamma, alpha, P)
     sol = GareSolution(P, K_e, K_w, it, res, c50, c51, _rho(A - B @ K_e), rho_g,
                        bool(converged and res < 1e-6), method, gamma, alpha)
     if check:
@@ -306,7 +322,9 @@ def solve_gare(A, B, Q, R, gamma, alpha, method="policy_iteration", max_iter=100
 
 
 def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> RobustGain:
-    """Default error-feedback gain for one cell: u~ = -K x~  (a few scipy DAREs, ~1 ms each).
+    """Default error-feedback gain for one cell: u~ = -K x~  (two scipy DAREs when the first gamma
+    works, ~1 ms each with one BLAS thread; multi-threaded OpenBLAS makes each 10-80 ms on a busy
+    machine, so callers set OPENBLAS_NUM_THREADS=1 as evaluate.py does).
 
     gamma=None: start from gamma = factor x gamma_lb with the cheap lower bound
     gamma_lb = sqrt(alpha lambda_max(P_LQR,alpha)) (the game's P dominates the discounted LQR's,
@@ -319,12 +337,12 @@ def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> Ro
     reason = ""
     tries = [gamma] if gamma is not None else None
     if tries is None:
-        _, P_lqr = discounted_lqr(A, B, Q, R, alpha)
+        _, P_lqr = _discounted_lqr(A, B, Q, R, alpha)
         g_lb = np.sqrt(alpha * max(np.linalg.eigvalsh(P_lqr).max(), 1e-12))
         tries = [g_lb * factor ** (k + 1) for k in range(max_tries)]
     for g in tries:
         try:
-            sol = solve_gare(A, B, Q, R, g, alpha, method="direct", check=False)
+            sol = _solve_gare(A, B, Q, R, g, alpha, "direct", check=False)
         except np.linalg.LinAlgError as exc:
             reason = f"minimax failed: {exc}"
             continue
@@ -335,5 +353,5 @@ def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> Ro
             return RobustGain(sol.K_e, sol.P, "minimax", g, alpha, sol.rho_closed_loop)
         reason = f"minimax gain at gamma={g:.4g} gives rho(A-BK_e)={sol.rho_closed_loop:.4g} >= 1"
         break
-    K, P = discounted_lqr(A, B, Q, R, 1.0)
+    K, P = _discounted_lqr(A, B, Q, R, 1.0)
     return RobustGain(K, P, "lqr", None, 1.0, _rho(A - B @ K), reason)

@@ -32,11 +32,19 @@ next cell (exists u_N with (x_bar_N, u_N) in it, tightened with that cell's gain
 
 Horizon scheme (``solve_transition``, the paper's one-cell form, all steps in the current cell):
 the terminal step is the *shortest* horizon Nt <= N whose terminal constraint is met exactly; each
-QP softens the terminal constraint by an exact penalty, so a QP is either infeasible (the state
-must leave the cell before Nt: shorten), met with slack > 0 (the next cell is out of reach in Nt
-steps: lengthen), or met exactly.  The search starts from a hint (previous horizon - 1).  When no
-Nt <= N meets the terminal set, the best relaxed solution (largest feasible Nt) is returned with
-status "relaxed": the terminal constraint is then only a cost, so the controller still progresses.
+QP softens the terminal constraint by an exact penalty, so a QP is infeasible (the state must leave
+the cell before Nt: shorten), met with slack > 0, or met exactly.  Slack > 0 has two causes: the
+next cell is out of reach in Nt steps (the slack falls as Nt grows: lengthen), or the stage-wise
+tube, which grows with the step index (linearly when rho(A_K) ~ 1), has made the tightened
+terminal step unreachable (the slack rises with Nt: shorten) -- the second is what long horizons
+hit.  The search starts from a hint (the previous horizon - 1; N // 2 without one); from a relaxed
+start it lengthens while the slack does not rise, then shortens while it does not rise; from an
+exact horizon it gallops down (1, 2, 4, ... steps) and bisects to the shortest exact one (exact
+horizons form an interval).  When no Nt meets the terminal set, the solved relaxed solution with
+the least slack is returned with status "relaxed": the terminal constraint is then only a cost, so
+the controller still progresses.  Each QP's H and constraint matrix depend only on the mode
+sequence, terminal set and flags (the cache key): x0, the references and E_0 enter its vectors,
+and a cached problem keeps its DAQP workspace (``qp.DenseQP``), so a cache hit costs one solve.
 
 Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): roll the current input
 sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
@@ -354,23 +362,31 @@ class TubeMPC:
         lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
         lb_dirs = []  # (var index, K row, step) for input bounds
         I = np.eye(n)
+        fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
+        domain = (np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
+                  np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False, None)
+        cell_blocks: dict = {}   # per mode key: (Hx, Hu, h, False, mask) of its joint polytope
+
+        def cell_block(i):
+            k = mode_key(modes[i])
+            if k not in cell_blocks:
+                H, h = joint_polytope(modes[i])
+                if H.shape[1] != n + m:
+                    raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
+                mask = None if self.tighten_rows is None else np.asarray(self.tighten_rows(modes[i]), bool)
+                cell_blocks[k] = (H[:, :n], H[:, n:], h, False, mask)
+            return cell_blocks[k]
+
+        step_slices = []
+        r0 = 0
         for i in range(Nt + 1):
             last = i == Nt
-            if last and terminal is None and True:
-                pass
             blocks = []
             K = Ks[min(i, Nt - 1)]
-            if not last:
-                if cell_constraints:
-                    H, h = joint_polytope(modes[i])
-                    if H.shape[1] != n + m:
-                        raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
-                    mask = None if self.tighten_rows is None else np.asarray(self.tighten_rows(modes[i]), bool)
-                    blocks.append((H[:, :n], H[:, n:], h, False, mask))
+            if not last and cell_constraints:
+                blocks.append(cell_block(i))
             if i > 0:
-                fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
-                blocks.append((np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
-                               np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False, None))
+                blocks.append(domain)
             if last and terminal is not None:
                 Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
                 if terminal.joint:
@@ -383,6 +399,9 @@ class TubeMPC:
                     if Ht.shape[1] != n:
                         raise ValueError("state terminal polytope needs n columns")
                     blocks.append((Ht, np.zeros((Ht.shape[0], m)), ht, True, None))
+            r1 = r0 + sum(b[0].shape[0] for b in blocks)
+            step_slices.append((i, slice(r0, r1)))
+            r0 = r1
             for Hx, Hu, h, is_term, mask in blocks:
                 if Hx.shape[0] == 0:
                     continue
@@ -414,8 +433,7 @@ class TubeMPC:
             M0 = None
         else:
             t0 = np.zeros(C.shape[0])
-            for i in np.unique(rstep):
-                rows = rstep == i
+            for i, rows in step_slices:
                 t0[rows] = np.abs(C[rows] @ Wg_all[i]).sum(1)
             M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
         # input bounds: u_i in U tightened by h_E(K_j row)
@@ -552,7 +570,7 @@ class TubeMPC:
         """
         t_start = time.perf_counter()
         N = self.N
-        h = N if horizon_hint is None else int(min(max(horizon_hint, 1), N))
+        h = max(N // 2, 1) if horizon_hint is None else int(min(max(horizon_hint, 1), N))
         results: dict[int, MPCSolution] = {}
         x0 = _vec(x0, self.n, "x0")
         x_ref, u_ref = self._refs(x_ref, u_ref)
@@ -569,12 +587,24 @@ class TubeMPC:
             return results[k]
 
         def walk_down(k, best):
-            # from an exact solution at k + 1: the shortest exact horizon below it
-            while k >= 1:
-                s2 = run(k)
+            # From an exact solution ``best`` at k + 1: the shortest exact horizon below it.
+            # Exact horizons form an interval (reaching the next cell in j steps means reaching
+            # it in j + 1 while the tube grows slowly), so gallop down (k, k - 1, k - 3, ...) to
+            # the first inexact horizon, then bisect between it and the last exact one.
+            hi, lo, step = k + 1, 0, 1               # hi exact; lo inexact (0: none found)
+            while hi - step >= 1:
+                s2 = run(hi - step)
                 if s2.status != "optimal":
+                    lo = hi - step
                     break
-                best, k = s2, k - 1
+                best, hi, step = s2, hi - step, 2 * step
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                s2 = run(mid)
+                if s2.status == "optimal":
+                    best, hi = s2, mid
+                else:
+                    lo = mid
             return best
 
         best = None
@@ -609,13 +639,11 @@ class TubeMPC:
                 relaxed = [r for r in results.values() if r.status == "relaxed"]
                 best = min(relaxed, key=lambda r: (r.terminal_slack, -r.horizon))
         else:  # infeasible at h: the state must leave sooner
-            k = h - 1
-            while k >= 1:
+            for k in range(h - 1, 0, -1):
                 s2 = run(k)
                 if s2.ok:
-                    best = s2
+                    best = walk_down(k - 1, s2) if s2.status == "optimal" else s2
                     break
-                k -= 1
         if best is None:
             best = s
         else:
