@@ -131,7 +131,8 @@ def _error_stats(err, names, scale=1.0):
                 "mean": float(np.abs(err[:, i]).mean() * scale)} for i, n in enumerate(names)}
 
 
-def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None):
+def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None,
+             keep_agent: bool = True):
     """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
 
     ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
@@ -174,8 +175,8 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
         "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else 0,
         "gains": {k: g.source for k, g in agent._gains.items()},
     }
-    if seed == 0:
-        out["_agent"] = agent           # for figures (in-process runs only)
+    if seed == 0 and keep_agent:
+        out["_agent"] = agent           # for the partition/loss figures (in-process runs only)
     return out
 
 
@@ -272,7 +273,7 @@ def _run_seeds(benchmark, args, variants=None):
     seeds = range(args.seeds)
     if args.jobs > 1:
         outs = Parallel(n_jobs=args.jobs)(
-            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants) for s in seeds)
+            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False) for s in seeds)
     else:
         outs = [run_seed(benchmark, args.preset, s, args.episodes, variants)
                 for s in tqdm(seeds, desc=benchmark, leave=False)]
