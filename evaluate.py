@@ -272,8 +272,9 @@ def _run_seeds(benchmark, args, variants=None):
 
     seeds = range(args.seeds)
     if args.jobs > 1:
-        outs = Parallel(n_jobs=args.jobs)(
+        runs = Parallel(n_jobs=args.jobs, return_as="generator")(
             delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False) for s in seeds)
+        outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({args.jobs} jobs)", leave=False))
     else:
         outs = [run_seed(benchmark, args.preset, s, args.episodes, variants)
                 for s in tqdm(seeds, desc=benchmark, leave=False)]

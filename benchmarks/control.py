@@ -69,7 +69,7 @@ def bench_controller(N, steps, solver, seed=0):
                   x_high=[2.5, 2.5, 1.57], u_low=[-1, -1], u_high=[1, 1], w_bound=eps, gain=K,
                   solver=solver)
     rng = np.random.default_rng(seed)
-    lat, its, qps, statuses, transitions = [], [], [], {}, 0
+    lat, cpu, its, qps, statuses, transitions = [], [], [], [], {}, 0
     ctrl = HybridController(mpc)
     x = None
     while len(lat) < steps:
@@ -78,9 +78,10 @@ def bench_controller(N, steps, solver, seed=0):
             ctrl.reset()
             ctrl.set_transition(mode=m1, terminal=terminal_from_mode(m2), x_ref=[0.25, 0.0, 0.0])
             k = 0
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.thread_time()
         u, info = ctrl.step(x)
         lat.append(time.perf_counter() - t)
+        cpu.append(time.thread_time() - tc)
         its.append(info.qp_iterations)
         qps.append(info.solution.qp_solves if info.solution is not None else 0)
         statuses[info.status] = statuses.get(info.status, 0) + 1
@@ -89,9 +90,11 @@ def bench_controller(N, steps, solver, seed=0):
         if info.terminal_reached or k > 4 * N:
             transitions += info.terminal_reached
             x = None
-    lat = np.array(lat) * 1e3
+    lat, cpu = np.array(lat) * 1e3, np.array(cpu) * 1e3
+    # wall-clock figures include preemption on the shared machine; the thread CPU time does not
     return {"horizon": N, "solver": solver, "steps": len(lat), "median_ms": float(np.median(lat)),
-            "p99_ms": float(np.percentile(lat, 99)), "mean_qp_iterations": float(np.mean(its)),
+            "p99_ms": float(np.percentile(lat, 99)), "median_cpu_ms": float(np.median(cpu)),
+            "p99_cpu_ms": float(np.percentile(cpu, 99)), "mean_qp_iterations": float(np.mean(its)),
             "mean_qps_per_step": float(np.mean(qps)), "statuses": statuses,
             "transitions_completed": int(transitions)}
 

@@ -182,13 +182,21 @@ class DenseQP:
         import daqp
 
         f = np.ascontiguousarray(f, dtype=float)
-        if np.any(lb > ub):
+        if (lb > ub).any():
             return QPResult("infeasible", None, np.inf, 0, "daqp", 0.0, "lb>ub")
-        bupper, blower = _daqp_bounds(b, lb, ub)
         t0 = time.perf_counter()
+        if self._model is None:
+            bupper, blower = _daqp_bounds(b, lb, ub)
+        else:  # the workspace's bound vectors, refilled in place (row lower bounds stay -inf)
+            nv = lb.size
+            bupper, blower = self._bupper, self._blower
+            np.minimum(ub, _INF, out=bupper[:nv])
+            np.minimum(b, _INF, out=bupper[nv:])
+            np.maximum(lb, -_INF, out=blower[:nv])
         try:
             if self._model is None:
                 self._sense = np.zeros(bupper.size, dtype=np.int32)
+                self._bupper, self._blower = bupper, blower
                 model = daqp.Model()
                 flag, _ = model.setup(self.H, f, self.A, bupper, blower, self._sense.copy())
                 if flag < 0:  # e.g. H not positive definite: one-shot solves from now on
@@ -205,7 +213,7 @@ class DenseQP:
             return QPResult("error", None, np.inf, 0, "daqp", time.perf_counter() - t0, repr(exc))
         status = _DAQP_STATUS.get(int(flag), "error")
         x = np.array(x, dtype=float) if status == "optimal" else None
-        if x is not None and not np.all(np.isfinite(x)):
+        if x is not None and not np.isfinite(x).all():
             status, x = "error", None
         return QPResult(status, x, float(fval) if x is not None else np.inf,
                         int(info.get("iterations", -1)), "daqp", time.perf_counter() - t0, int(flag))

@@ -460,9 +460,31 @@ class TubeMPC:
                 KPhi[sl] = 0.0
             lb[sl] = self.u_low + ti
             ub[sl] = self.u_high - ti
-        const = dict(SS=cSS, Sd=cSd, SW=cSW, dW=cdW, dd=cdd, W=cWsum,
-                     R=(Nt + (1 if joint_T else 0)) * self.R)
-        return dict(qp=DenseQP(Hc, Gm, solver=self.solver), const=const,
+        # The cost's terms free of the decision variables, so that ``cost`` is J of (33) itself
+        # (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum ||u_ref||^2_R
+        # over the input blocks = z' Cz z + cz' z + dd with z = (x0, x_ref, u_ref).
+        nR = Nt + (1 if joint_T else 0)
+        Cz = np.zeros((2 * n + m, 2 * n + m))
+        Cz[:n, :n] = cSS; Cz[:n, n:2 * n] = -2.0 * cSW; Cz[n:2 * n, n:2 * n] = cWsum
+        Cz[2 * n:, 2 * n:] = nR * self.R
+        cz = np.concatenate([2.0 * cSd, -2.0 * cdW, np.zeros(m)])
+        const = dict(dd=cdd)
+        # Rows equal in (G, Gx) (e.g. a cell's state bound and the domain wall on the same
+        # coordinate) bound the same affine function of (v, x0): the QP keeps one of each group,
+        # with the least right-hand side of the group at each solve (same feasible set).
+        order = starts = None
+        G_qp = Gm
+        if Gm.shape[0]:
+            _, first, inv = np.unique(np.hstack([Gm, Gx]), axis=0, return_index=True,
+                                      return_inverse=True)
+            if first.size < Gm.shape[0]:
+                inv = inv.ravel()
+                order = np.argsort(inv, kind="stable")
+                starts = np.searchsorted(inv[order], np.arange(first.size))
+                G_qp = Gm[order[starts]]
+        return dict(qp=DenseQP(Hc, G_qp, solver=self.solver), row_order=order, row_starts=starts,
+                    const=const, Cz=Cz, cz=cz,
+                    F=np.hstack([Fx, Fr, Fu]),
                     S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
                     lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
                     Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
@@ -518,47 +540,56 @@ class TubeMPC:
         return self._solve(prob, x0, modes, terminal, x_ref, u_ref, self._error_gens(error_set),
                            warm, t_start)
 
-    def _solve(self, prob, x0, modes, terminal, x_ref, u_ref, G0, warm, t_start) -> MPCSolution:
-        """``solve`` on a built problem with checked vectors (G0: ``_error_gens``)."""
-        Nt, nv, nu, m = prob["Nt"], prob["nv"], prob["nu"], self.m
+    def _solve(self, prob, x0, modes, terminal, x_ref, u_ref, G0, warm, t_start,
+               finish=True) -> MPCSolution:
+        """``solve`` on a built problem with checked vectors (G0: ``_error_gens``).  With
+        ``finish=False`` only the status and the terminal slack are filled in (the horizon search
+        needs no more); ``_finish`` completes the solution it keeps."""
+        nv, nu = prob["nv"], prob["nu"]
         t = prob["t0"]
-        box = prob["box0"]
         lb, ub = prob["lb0"], prob["ub0"]
         if G0 is not None and not prob["fixed"]:
             t = t + np.abs(prob["M0"] @ G0).sum(1)
-            box = box + np.abs(prob["Phi"] @ G0).sum(2)
             ti = np.abs(prob["KPhi"] @ G0).sum(1)
             lb, ub = lb.copy(), ub.copy()
             lb[:nu] += ti
             ub[:nu] -= ti
-        f = prob["Fx"] @ x0 + prob["fc"] + prob["Fr"] @ x_ref + prob["Fu"] @ u_ref
+        z = np.concatenate([x0, x_ref, u_ref])
+        f = prob["F"] @ z + prob["fc"]
         b = prob["g"] - t - prob["Gx"] @ x0
+        if prob["row_order"] is not None:
+            b = np.minimum.reduceat(b[prob["row_order"]], prob["row_starts"])
         res = prob["qp"].solve(f, b, lb, ub, x0=warm)
-        sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, Nt,
-                          tube_halfwidth=box, tightening=t, row_step=prob["rstep"],
-                          qp_iterations=res.iterations, qp_solves=1, qp_status=res.status)
+        sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, prob["Nt"],
+                          tightening=t, row_step=prob["rstep"], qp_iterations=res.iterations,
+                          qp_solves=1, qp_status=res.status)
         if res.ok:
             v = res.x
-            sol.x_bar = (prob["S2"] @ x0 + prob["T2"] @ v + prob["d2"]).reshape(Nt + 1, self.n)
-            sol.u_bar = v[:Nt * m].reshape(Nt, m)
-            sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
             sol.terminal_slack = float(v[nu]) if nv > nu else 0.0
             sol.terminal_reached = terminal is not None and sol.terminal_slack <= self.terminal_tol
-            sol.cost = float(res.objective + self._const(prob, x0, x_ref, u_ref))
             if nv > nu and sol.terminal_slack > self.terminal_tol:
                 sol.status = "relaxed"
             sol.info["v"] = v
+        sol.info["_objective"] = res.objective
+        if finish:
+            self._finish(sol, prob, x0, z, G0)
         sol.solve_time = time.perf_counter() - t_start
         return sol
 
-    @staticmethod
-    def _const(prob, x0, x_ref, u_ref) -> float:
-        """The cost's terms that do not depend on the decision variables, so that ``cost`` is
-        J of (33) itself (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum
-        ||u_ref||^2_R over the input blocks (quadratic forms precomputed by ``_build``)."""
-        c = prob["const"]
-        return float(x0 @ (c["SS"] @ x0 + 2.0 * (c["Sd"] - c["SW"] @ x_ref)) + c["dd"]
-                     - 2.0 * (c["dW"] @ x_ref) + x_ref @ (c["W"] @ x_ref) + u_ref @ (c["R"] @ u_ref))
+    def _finish(self, sol, prob, x0, z, G0):
+        """Tube cross-sections, nominal trajectory, inputs and the cost J of (33) of a solve."""
+        Nt, nu, m = prob["Nt"], prob["nu"], self.m
+        box = prob["box0"]
+        if G0 is not None and not prob["fixed"]:
+            box = box + np.abs(prob["Phi"] @ G0).sum(2)
+        sol.tube_halfwidth = box
+        objective = sol.info.pop("_objective", np.inf)
+        v = sol.info.get("v")
+        if sol.ok and v is not None:
+            sol.x_bar = (prob["S2"] @ x0 + prob["T2"] @ v + prob["d2"]).reshape(Nt + 1, self.n)
+            sol.u_bar = v[:Nt * m].reshape(Nt, m)
+            sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
+            sol.cost = float(objective + z @ (prob["Cz"] @ z) + prob["cz"] @ z + prob["const"]["dd"])
 
     # ------------------------------------------------------------ paper form with horizon search
     def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
@@ -583,8 +614,9 @@ class TubeMPC:
                 modes = [mode] * k
                 prob = self._problem(modes, terminal, True, True,
                                      key=self._key((mk,) * k, terminal, True, True))
-                results[k] = self._solve(prob, x0, modes, terminal, x_ref, u_ref, G0, None, t1)
-            return results[k]
+                results[k] = (self._solve(prob, x0, modes, terminal, x_ref, u_ref, G0, None, t1,
+                                          finish=False), prob)
+            return results[k][0]
 
         def walk_down(k, best):
             # From an exact solution ``best`` at k + 1: the shortest exact horizon below it.
@@ -636,7 +668,7 @@ class TubeMPC:
                         break
                     prev = s2
             if best is None:  # no exact horizon: the relaxed one closest to the terminal set
-                relaxed = [r for r in results.values() if r.status == "relaxed"]
+                relaxed = [r for r, _ in results.values() if r.status == "relaxed"]
                 best = min(relaxed, key=lambda r: (r.terminal_slack, -r.horizon))
         else:  # infeasible at h: the state must leave sooner
             for k in range(h - 1, 0, -1):
@@ -646,12 +678,12 @@ class TubeMPC:
                     break
         if best is None:
             best = s
-        else:
-            best = MPCSolution(**{**best.__dict__})
-            if best.status == "optimal" and best.horizon < N:
-                best.info["shortened"] = True
+        self._finish(best, results[best.horizon][1], x0, np.concatenate([x0, x_ref, u_ref]), G0)
+        best = MPCSolution(**{**best.__dict__, "info": dict(best.info)})
+        if best.status == "optimal" and best.horizon < N:
+            best.info["shortened"] = True
         best.qp_solves = len(results)
-        best.qp_iterations = sum(r.qp_iterations for r in results.values())
+        best.qp_iterations = sum(r.qp_iterations for r, _ in results.values())
         best.solve_time = time.perf_counter() - t_start
         return best
 
