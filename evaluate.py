@@ -200,13 +200,17 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     eps = [e for s in seeds_out for e in s.get("episodes", [])]
     logs = [l for s in seeds_out for l in s.get("logs", [])]
     failures = [{"seed": s["seed"], "reason": s["failed"]} for s in seeds_out if "failed" in s]
+    # a plan that did not reach a target cell: its episodes run (and fail); the reason is reported
+    failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**s["report"]["plan"]["exact"])}
+                 for s in seeds_out if "failed" not in s and s["report"]["plan"]["exact"]["status"] != "reached"]
     ok = [s for s in seeds_out if "failed" not in s]
     timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"][k] for s in ok])) for k in timing_keys} if ok else {}
     res = {
         "benchmark": benchmark, "preset": preset_name, "seeds": len(seeds_out),
-        "episodes": len(eps) + len(failures),
-        "success_rate": float(np.mean([e["success"] for e in eps] + [False] * len(failures)))
+        "episodes": len(eps) + sum("failed" in s for s in seeds_out),
+        "success_rate": float(np.mean([e["success"] for e in eps]
+                                      + [False] * sum("failed" in s for s in seeds_out)))
         if eps or failures else 0.0,
         "violation_rate": float(np.mean([e["violation"] for e in eps])) if eps else None,
         "failures": failures,

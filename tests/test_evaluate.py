@@ -62,3 +62,23 @@ def test_pendulum_quick_run_writes_the_schema_and_reaches(tmp_path, monkeypatch)
     assert (tmp_path / "pendulum" / "table.md").read_text().startswith("### Table 3")
     for fig in ("fig17_theta_tube.png", "fig18_phase.png", "partition.png", "loss.png"):
         assert (tmp_path / "pendulum" / fig).stat().st_size > 1000, fig
+
+
+def _seed_out(seed, status, reason, success):
+    plan = {"status": status, "reason": reason, "cost": 1.0, "cells": 3, "expanded": 5, "seconds": 0.1}
+    timing = {k: 0.0 for k in ("data_s", "train_s", "partition_s", "plan_s", "offline_s")}
+    return {"seed": seed, "episodes": [{"success": success, "violation": False}], "logs": [],
+            "report": {"timing": timing, "samples": 10, "epsilon": [0.1], "epsilon_bound": "b",
+                       "error_heldout": {"max": [0.1]}, "plan": {"planner": "exact", "exact": plan, "bco": None}},
+            "cells_built": 4, "plan_cells": 3, "gains": {}}
+
+
+def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reasons():
+    seeds = [_seed_out(0, "reached", "ok", True),
+             _seed_out(1, "unreachable", "every reachable cell explored", False),
+             {"seed": 2, "failed": "TargetInObstacleError: target inside obstacle 0", "variants": {}}]
+    res = evaluate.summarise("vehicle", seeds, "quick")
+    reasons = {f["seed"]: f["reason"] for f in res["failures"]}
+    assert reasons[1] == "plan unreachable: every reachable cell explored"
+    assert reasons[2].startswith("TargetInObstacleError")
+    assert res["episodes"] == 3 and res["success_rate"] == pytest.approx(1 / 3)
