@@ -48,7 +48,7 @@ from .costs import BoxDistanceHeuristic, CachedCost, GeometricCost
 from .labels import label_cells
 from .minimax import robust_gain
 from .network import ReLUNetwork
-from .partition import CellComplex
+from .partition import CellComplex, key_pattern
 from .planner import Plan, bco_plan, shortest_path
 from .tube_mpc import TubeMPC
 
@@ -252,21 +252,18 @@ class AbstractionAgent:
             else np.zeros(0, int)
 
     def _target_centre(self):
-        """Centre of the target region, clipped to the state domain (a Chebyshev centre for a polytope)."""
+        """Centre of the target region within the state domain: the box centre for a box, else
+        the Chebyshev centre of the target polytope intersected with the domain."""
         from .polytope import HPolytope
 
-        task = self.task
+        task, n = self.task, self.task.n_state
+        low, high = np.asarray(task.state_low, float), np.asarray(task.state_high, float)
+        if hasattr(task.target, "low"):
+            return (np.maximum(task.target.low, low) + np.minimum(task.target.high, high)) / 2
         H, h = task.target.as_polytope()
         keep = np.isfinite(h)
-        n = task.n_state
-        box_H = np.vstack([np.eye(n), -np.eye(n)])
-        box_h = np.concatenate([task.state_high, -np.asarray(task.state_low, float)])
-        centre, radius = HPolytope(np.vstack([H[keep], box_H]), np.concatenate([h[keep], box_h])).chebyshev_ball()
-        if hasattr(task.target, "low"):
-            centre = np.clip((np.maximum(task.target.low, task.state_low)
-                              + np.minimum(task.target.high, task.state_high)) / 2,
-                             task.state_low, task.state_high)
-        return np.asarray(centre, float)
+        box = HPolytope(np.vstack([H[keep], np.eye(n), -np.eye(n)]), np.concatenate([h[keep], high, -low]))
+        return np.asarray(box.chebyshev_ball()[0], float)
 
     def _plan(self, start) -> Plan:
         cfg = self.config
@@ -296,7 +293,7 @@ class AbstractionAgent:
         if plan is None or not plan.reached:
             return
         for key in plan.keys:
-            cell = self.complex.cell(np.array([c == "1" for c in key]))
+            cell = self.complex.cell(key_pattern(key))
             sig = self._signature(cell.pattern)
             lo, hi = cell.polytope.bounding_box()
             lo, hi = lo[: self.task.n_state], hi[: self.task.n_state]
@@ -395,7 +392,7 @@ class AbstractionAgent:
 
     def _in_cell(self, key: str, z, tol: float = 1e-7) -> bool:
         """Whether z lies in the (closed) cell ``key``: the model-validity check of one step."""
-        cell = self.complex.cell(np.array([c == "1" for c in key]))
+        cell = self.complex.cell(key_pattern(key))
         return cell is not None and bool(cell.polytope.contains(z, tol=tol))
 
     def episode_log(self) -> list:
