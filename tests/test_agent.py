@@ -97,3 +97,16 @@ def test_untrained_agent_says_so():
     env = gymnasium.make("na_envs/InvertedPendulum-v0")
     with pytest.raises(ValueError, match="learn"):
         AbstractionAgent(env).predict(np.zeros(2))
+
+
+def test_transition_qp_edge_cost_is_a_valid_weight(pendulum_agent):
+    """The dynamics-based edge cost (DESIGN.md, Planning) is >= 0 or inf, and finite for at least
+    one facet neighbour of the initial cell (the pendulum can leave any cell)."""
+    from agents.abstraction.agent import TransitionQPCost
+
+    _, agent, _ = pendulum_agent
+    cost = TransitionQPCost(agent.mpc, agent.u_ref)
+    start = agent.labels.initial
+    values = [cost(start, nb) for nb in agent.complex.neighbours(start.pattern)]
+    assert values and all(v >= 0 for v in values)
+    assert any(np.isfinite(v) for v in values)
