@@ -206,6 +206,7 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     ok = [s for s in seeds_out if "failed" not in s]
     timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"][k] for s in ok])) for k in timing_keys} if ok else {}
+    rates = _step_rates(logs)
     res = {
         "benchmark": benchmark, "preset": preset_name, "seeds": len(seeds_out),
         "episodes": len(eps) + sum("failed" in s for s in seeds_out),
@@ -214,7 +215,7 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
         if eps or failures else 0.0,
         "violation_rate": float(np.mean([e["violation"] for e in eps])) if eps else None,
         "failures": failures,
-        **_step_rates(logs),
+        **rates,
         "samples": ok[0]["report"]["samples"] if ok else None,
         "epsilon": {"per_state_dim": np.mean([s["report"]["epsilon"] for s in ok], 0).tolist() if ok else None,
                     "bound": ok[0]["report"]["epsilon_bound"] if ok else None},
@@ -223,13 +224,13 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
         "cells": {"built": float(np.mean([s["cells_built"] for s in ok])) if ok else None,
                   "on_plan": float(np.mean([s["plan_cells"] for s in ok])) if ok else None},
         "plan": {"planner": ok[0]["report"]["plan"]["planner"] if ok else None,
-                 "cost": [s["report"]["plan"]["exact"]["cost"] for s in ok],
+                 "cost": [(s["report"]["plan"]["bco"] or s["report"]["plan"]["exact"])["cost"] for s in ok],
                  "exact_cost": [s["report"]["plan"]["exact"]["cost"] for s in ok],
                  "bco_cost": [(s["report"]["plan"]["bco"] or {}).get("cost") for s in ok],
                  "status": [s["report"]["plan"]["exact"]["status"] for s in ok]},
         "timing": {**timing,
-                   "control_step_ms_median": _step_rates(logs).get("control_step_ms_median"),
-                   "control_step_ms_p99": _step_rates(logs).get("control_step_ms_p99")},
+                   "control_step_ms_median": rates.get("control_step_ms_median"),
+                   "control_step_ms_p99": rates.get("control_step_ms_p99")},
         "gain_sources": sorted({v for s in ok for v in s["gains"].values()}),
         "per_episode": eps,
         "paper": bench.paper_table,
