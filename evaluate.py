@@ -40,6 +40,7 @@ PRESETS = ("quick", "default", "paper", "full")
 AGENTS = ("abstraction", "sac", "td3", "ppo")
 DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5}
 DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2, "full": 2}
+DEFAULT_JOBS = max(1, os.cpu_count() or 1)
 
 
 def parse_args(argv=None):
@@ -59,8 +60,10 @@ def parse_args(argv=None):
     p.add_argument("--episodes", type=int, default=None,
                    help=f"episodes per seed, from a fixed list of initial states (default: {DEFAULT_EPISODES})")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="seeds run in parallel processes through joblib (default 1)")
+    p.add_argument("--jobs", type=int, default=DEFAULT_JOBS,
+                   help="parallel processes (joblib) for the abstraction agent's seeds and the RL "
+                        "baselines' training runs; results do not depend on it "
+                        f"(default: the number of cores, {DEFAULT_JOBS})")
     p.add_argument("--agent", default="abstraction",
                    help="comma-separated agents among abstraction, sac, td3, ppo, or 'all': the RL "
                         "baselines (stable-baselines3) run on the same environments, seeds and "
@@ -132,13 +135,14 @@ def _error_stats(err, names, scale=1.0):
 
 
 def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None,
-             keep_agent: bool = True):
+             keep_agent: bool = True, agent_dir=None):
     """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
 
     ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
     disturbance levels and kinds); the agent learns on the first, and before each variant its
     tube is re-sized for that variant's declared disturbance bound. Default: one variant, the
-    benchmark's own environment.
+    benchmark's own environment. Seed 0's agent is returned under ``_agent`` when ``keep_agent``
+    (in-process runs) and saved to ``agent_dir`` when given (for the figures of parallel runs).
     """
     import gymnasium
 
@@ -177,6 +181,9 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     }
     if seed == 0 and keep_agent:
         out["_agent"] = agent           # for the partition/loss figures (in-process runs only)
+    if seed == 0 and agent_dir is not None:
+        agent.save(agent_dir)
+        out["_agent_dir"] = str(agent_dir)
     return out
 
 
@@ -270,52 +277,77 @@ def _rates_rows(res):
 
 
 # --------------------------------------------------------------------------- benchmarks
-def _run_seeds(benchmark, args, variants=None):
+def _run_seeds(benchmark, args, variants=None, out_dir=None):
     from joblib import Parallel, delayed
 
     from tqdm.auto import tqdm
 
     seeds = range(args.seeds)
-    if args.jobs > 1:
-        runs = Parallel(n_jobs=args.jobs, return_as="generator")(
-            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False) for s in seeds)
-        outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({args.jobs} jobs)", leave=False))
+    jobs = min(args.jobs, args.seeds)
+    if jobs > 1:
+        agent_dir = None if out_dir is None else Path(out_dir) / "agent_seed0"
+        runs = Parallel(n_jobs=jobs, return_as="generator")(
+            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False, agent_dir)
+            for s in seeds)
+        outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({jobs} jobs)", leave=False))
     else:
         outs = [run_seed(benchmark, args.preset, s, args.episodes, variants)
                 for s in tqdm(seeds, desc=benchmark, leave=False)]
     return outs
 
 
-def evaluate_vehicle_or_leg(benchmark, args, out_dir):
+def _leg_joints(y):
+    from na_envs.leg import inverse_kinematics
+
+    try:
+        return inverse_kinematics(y)[:2]
+    except ValueError:
+        return np.full(2, np.nan)
+
+
+# How Tables 1-2 report the error, real minus nominal: (names, map of the state, scale, units,
+# title). Other benchmarks report it per state coordinate, in the task's units.
+ERROR_TABLES = {
+    "vehicle": (("dx", "dy", "dtheta"), None, 1.0, ("m", "m", "rad"),
+                "Table 1 (vehicle): real minus nominal"),
+    "leg": (("q1", "q2"), _leg_joints, 180 / np.pi, ("deg", "deg"),
+            "Table 2 (leg): joint-angle error, real minus nominal"),
+}
+
+
+def evaluate_benchmark(benchmark, args, out_dir):
+    """Learn, run and tabulate one benchmark (every one but the pendulum's disturbance sweep)."""
+    import gymnasium
+
+    import na_envs  # noqa: F401  (registers the environments)
     from agents.suite import get_benchmark
 
-    seeds_out = _variant(_run_seeds(benchmark, args), "")
+    bench = get_benchmark(benchmark)
+    seeds_out = _variant(_run_seeds(benchmark, args, out_dir=out_dir), "")
     logs = [l for s in seeds_out for l in s.get("logs", [])]
-    if benchmark == "vehicle":
-        names, err, scale, unit = ("dx", "dy", "dtheta"), _errors(logs), 1.0, ("m", "m", "rad")
+    if benchmark in ERROR_TABLES:
+        names, transform, scale, unit, title = ERROR_TABLES[benchmark]
     else:
-        from na_envs.leg import inverse_kinematics
-
-        def joints(y):
-            try:
-                return inverse_kinematics(y)[:2]
-            except ValueError:
-                return np.full(2, np.nan)
-        err = _errors(logs, joints)
-        err = err[np.all(np.isfinite(err), axis=1)] if err.size else err
-        names, scale, unit = ("q1", "q2"), 180 / np.pi, ("deg", "deg")
+        task = gymnasium.make(bench.env_id, **bench.env_kwargs).unwrapped.task
+        names = tuple(f"d{n}" for n in task.state_names) or tuple(f"dx{i}" for i in range(task.n_state))
+        transform, scale, unit = None, 1.0, ("",) * len(names)
+        title = f"{benchmark}: real minus nominal (state units)"
+    err = _errors(logs, transform)
+    err = err[np.all(np.isfinite(err), axis=1)] if err.size else err
     stats = _error_stats(err, names, scale)
     res = summarise(benchmark, seeds_out, args.preset, {"error_statistics": stats})
     res["_comparison"] = _comparison_data(seeds_out)
-    paper = get_benchmark(benchmark).paper_table
-    header = ["error", "ours max", "ours var", "ours mean", "paper max", "paper var", "paper mean", "unit"]
-    rows = [[n, stats.get(n, {}).get("max"), stats.get(n, {}).get("var"), stats.get(n, {}).get("mean"),
-             paper[n]["max"], paper[n]["var"], paper[n]["mean"], u] for n, u in zip(names, unit)]
-    title = ("Table 1 (vehicle): real minus nominal" if benchmark == "vehicle"
-             else "Table 2 (leg): joint-angle error, real minus nominal")
+    paper = bench.paper_table
+    header = ["error", "ours max", "ours var", "ours mean"]
+    header += ["paper max", "paper var", "paper mean", "unit"] if paper else ["unit"]
+    rows = []
+    for n, u in zip(names, unit):
+        ours = [stats.get(n, {}).get(k) for k in ("max", "var", "mean")]
+        theirs = [paper[n][k] for k in ("max", "var", "mean")] if paper else []
+        rows.append([n, *ours, *theirs, u])
     text = _write_table(out_dir, title, header, rows)
     text += "\n\n" + _append_rates(out_dir, res)
-    _figures_vehicle_leg(benchmark, seeds_out, out_dir, args)
+    _figures_reach(benchmark, seeds_out, out_dir, args)
     return res, text
 
 
@@ -336,7 +368,7 @@ def evaluate_pendulum(args, out_dir):
 
     variants = [(f"{level}/{kind}", {"w_max": level, "disturbance": kind})
                 for level in PENDULUM_LEVELS for kind in PENDULUM_DISTURBANCES]
-    seeds_out = _run_seeds("pendulum", args, variants)
+    seeds_out = _run_seeds("pendulum", args, variants, out_dir)
     per_level, all_seeds, fig_runs = {}, [], {}
     for level in PENDULUM_LEVELS:
         outs = []
@@ -374,7 +406,7 @@ def evaluate_pendulum(args, out_dir):
     if not args.no_figures and fig_runs:
         from agents.figures import plot_phase, plot_tube_time
 
-        ag = next((s["_agent"] for s in all_seeds if "_agent" in s), None)
+        ag = _seed0_agent("pendulum", all_seeds)
         target = None
         if ag is not None:
             target = (ag.task.target.low[0], ag.task.target.high[0])
@@ -384,6 +416,23 @@ def evaluate_pendulum(args, out_dir):
         if ag is not None:
             _common_figures(ag, all_seeds[0], out_dir, dims=(0, 1), names=("theta", "theta_dot"))
     return res, text
+
+
+def _seed0_agent(benchmark, seeds_out):
+    """Seed 0's abstraction agent: kept in process, or loaded from where a worker saved it."""
+    for s in seeds_out:
+        if "_agent" in s:
+            return s["_agent"]
+        if "_agent_dir" in s:
+            import gymnasium
+
+            import na_envs  # noqa: F401  (registers the environments)
+            from agents.abstraction.agent import AbstractionAgent
+            from agents.suite import get_benchmark
+
+            bench = get_benchmark(benchmark)
+            return AbstractionAgent.load(s["_agent_dir"], gymnasium.make(bench.env_id, **bench.env_kwargs))
+    return None
 
 
 def _common_figures(agent, seed_out, out_dir, dims, names):
@@ -397,14 +446,15 @@ def _common_figures(agent, seed_out, out_dir, dims, names):
                    title=f"{agent.task.name}: cells sliced at the other coordinates of (x0, u_ref)")
 
 
-def _figures_vehicle_leg(benchmark, seeds_out, out_dir, args):
+def _figures_reach(benchmark, seeds_out, out_dir, args):
     if args.no_figures:
         return
-    s0 = next((s for s in seeds_out if "_agent" in s), None)
-    if s0 is None:
+    agent = _seed0_agent(benchmark, seeds_out)
+    if agent is None:
         return
-    names = ("x [m]", "y [m]") if benchmark == "vehicle" else ("x_e [m]", "z_e [m]")
-    _common_figures(s0["_agent"], s0, out_dir, (0, 1), names)
+    s0 = next(s for s in seeds_out if s.get("seed") == 0)
+    names = tuple(agent.task.state_names[:2]) or ("x0", "x1")
+    _common_figures(agent, s0, out_dir, (0, 1), names)
 
 
 def _comparison_data(seeds_out):
@@ -412,6 +462,13 @@ def _comparison_data(seeds_out):
     return {"episodes": [e for s in seeds_out for e in s.get("episodes", [])],
             "offline_s": float(np.mean([s["report"]["timing"]["offline_s"] for s in ok])) if ok else float("nan"),
             "samples": int(ok[0]["report"]["samples"]) if ok else 0}
+
+
+def _train_baseline(benchmark, algo, budget, seed, cache_dir):
+    """Train one baseline into the cache (worker of :func:`compare_baselines`)."""
+    from agents.baselines import train_baseline
+
+    train_baseline(benchmark, algo, budget, seed, cache_dir=cache_dir)
 
 
 def compare_baselines(benchmark, args, out_dir, abstraction=None):
@@ -434,7 +491,15 @@ def compare_baselines(benchmark, args, out_dir, abstraction=None):
         results["abstraction"] = abstraction["episodes"]
         offline["abstraction"], samples["abstraction"] = abstraction["offline_s"], abstraction["samples"]
     env = gymnasium.make(bench.env_id, **bench.env_kwargs)
-    for algo in [a for a in args.agents if a != "abstraction"]:
+    algos = [a for a in args.agents if a != "abstraction"]
+    if args.jobs > 1:   # train every (algo, seed) into the cache in parallel; the loop below loads
+        from joblib import Parallel, delayed
+
+        runs = [(a, s) for a in algos for s in range(args.seeds)]
+        done = Parallel(n_jobs=args.jobs, return_as="generator")(
+            delayed(_train_baseline)(benchmark, a, budget, s, out_dir / "baselines") for a, s in runs)
+        list(tqdm(done, total=len(runs), desc=f"{benchmark} RL training ({args.jobs} jobs)", leave=False))
+    for algo in algos:
         records, times, n = [], [], []
         curves[algo] = []
         for seed in tqdm(range(args.seeds), desc=f"{benchmark} {algo}", leave=False):
@@ -482,7 +547,7 @@ def main(argv=None):
             if name == "pendulum":
                 res, text = evaluate_pendulum(args, bdir)
             else:
-                res, text = evaluate_vehicle_or_leg(name, args, bdir)
+                res, text = evaluate_benchmark(name, args, bdir)
         if any(a != "abstraction" for a in args.agents):
             text += "\n\n" + compare_baselines(name, args, bdir, res and res["_comparison"])
         total = time.perf_counter() - t0

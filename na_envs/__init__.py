@@ -5,11 +5,14 @@
     na_envs/Vehicle-v0           kinematic vehicle, eq. (53)              max_episode_steps 400
     na_envs/InvertedPendulum-v0  inverted pendulum, eq. (56) + friction   max_episode_steps 300
     na_envs/Leg-v0               MuJoCo double-pendulum leg, eq. (54-55)  max_episode_steps 300
+    na_envs/Parking-v0           highway-env parking (kinematic bicycle)  see na_envs.parking
+    na_envs/Swingup-v0           dm_control pendulum swing-up (MuJoCo)    see na_envs.swingup
 
 so both ``gymnasium.make("na_envs/Vehicle-v0")`` (after ``import na_envs``) and
 ``gymnasium.make("na_envs:na_envs/Vehicle-v0")`` work; kwargs (and ``max_episode_steps``) go
 through ``gymnasium.make``. Each unwrapped env has a ``task`` (:class:`na_envs.task.Task`).
-The envs never import the agents. mujoco is imported only when the leg env is made.
+The envs never import the agents. mujoco, highway-env and dm_control are imported only when
+the env that needs them is made.
 """
 from gymnasium.envs.registration import register, registry
 
@@ -21,6 +24,8 @@ ENV_IDS = {
     "na_envs/Vehicle-v0": ("na_envs.vehicle:VehicleEnv", 400),
     "na_envs/InvertedPendulum-v0": ("na_envs.inverted_pendulum:InvertedPendulumEnv", 300),
     "na_envs/Leg-v0": ("na_envs.leg:LegEnv", 300),
+    "na_envs/Parking-v0": ("na_envs.parking:ParkingEnv", 200),
+    "na_envs/Swingup-v0": ("na_envs.swingup:SwingupEnv", 500),
 }
 
 for _env_id, (_entry_point, _steps) in ENV_IDS.items():

@@ -87,6 +87,8 @@ def test_agent_save_load_gives_the_same_actions(pendulum_agent):
     env, agent, path = pendulum_agent
     again = AbstractionAgent.load(path, env)
     np.testing.assert_allclose(again.epsilon, agent.epsilon)
+    # the loss curve travels too: parallel evaluate.py runs draw seed 0's figures from the saved agent
+    assert again.loss_history == agent.loss_history and again.loss_history
     for x in (np.zeros(2), np.array([0.3, 0.5])):
         a1, _ = agent.predict(x, episode_start=True)
         a2, _ = again.predict(x, episode_start=True)

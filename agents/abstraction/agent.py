@@ -411,6 +411,7 @@ class AbstractionAgent:
         (d / "plan.json").write_text(json.dumps({
             "plan": self.plan.to_dict(), "bco": None if self.bco is None else self.bco.to_dict()}))
         (d / "report.json").write_text(json.dumps(self.report, indent=2, default=float))
+        (d / "loss.json").write_text(json.dumps(getattr(self, "loss_history", {})))
 
     @classmethod
     def load(cls, directory, env) -> "AbstractionAgent":
@@ -424,6 +425,8 @@ class AbstractionAgent:
         agent.plan = Plan.from_dict(plans["plan"])
         agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
         agent.report = json.loads((d / "report.json").read_text())
+        loss = d / "loss.json"
+        agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}
         agent._set_route(agent.active_plan)
         return agent
 
