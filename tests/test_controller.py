@@ -84,6 +84,44 @@ def test_leaves_cell_into_next_by_terminal_design():
         assert done
 
 
+def test_shifted_horizon_search_matches_full_search():
+    """The controller skips the probes below the previous exact horizon - 1 (the shift argument
+    of ``solve_transition(min_exact=...)``); the horizon and plan must equal a full search from the
+    same nominal, error set and horizon hint, with one QP per step once the transition is under
+    way."""
+    A, B, c = double_integrator()
+    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
+    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    eps = np.array([0.002, 0.002])
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=25, x_low=[-1, -1], x_high=[1, 1],
+                  u_low=[-1], u_high=[1], w_bound=eps, gain=K)
+    term = terminal_from_mode(m2)
+    single = 0
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        ctrl = HybridController(mpc)
+        ctrl.set_transition(mode=m1, terminal=term, x_ref=[0.5, 0.0])
+        x = np.array([rng.uniform(-0.8, -0.3), rng.uniform(-0.2, 0.2)])
+        hint = None
+        for k in range(60):
+            x_bar, E = (None, None) if ctrl.x_bar is None else (ctrl.x_bar.copy(), ctrl.E.copy())
+            u, info = ctrl.step(x)
+            assert info.status == "optimal"
+            if not info.reinitialised:
+                full = mpc.solve_transition(x_bar, m1, term, x_ref=[0.5, 0.0], error_set=E,
+                                            horizon_hint=hint)
+                assert full.status == "optimal" and full.horizon == info.horizon
+                assert np.allclose(full.u_bar, info.solution.u_bar, atol=1e-7)
+                single += info.solution.qp_solves == 1
+            x = A @ x + B @ u + c + rng.uniform(-eps, eps)
+            hint = max(info.horizon - 1, 1)
+            if info.terminal_reached:
+                break
+        assert info.terminal_reached
+    assert single > 0
+
+
 def test_fallback_on_infeasible_never_raises():
     mode, mpc = make()
     ctrl = HybridController(mpc)

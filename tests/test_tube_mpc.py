@@ -144,6 +144,26 @@ def test_long_horizon_is_shortened_when_the_tube_outgrows_the_terminal_step(hint
     assert m2.contains(np.concatenate([s.x_bar[-1], s.u_terminal]))
 
 
+def test_known_inexact_horizons_are_not_probed():
+    """``min_exact``: horizons below it are taken as inexact without a QP; the result is still an
+    exact solution (terminal met) even when the bound is wrong (too high)."""
+    A, B, c = double_integrator()
+    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
+    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
+    mpc = make_mpc(A, B, N=30, eps=0.001)
+    x0, term = [-0.3, 0.0], terminal_from_mode(m2)
+    s = mpc.solve_transition(x0, m1, term, x_ref=[0.5, 0])
+    assert s.status == "optimal" and s.qp_solves > 1
+    k = s.horizon
+    s1 = mpc.solve_transition(x0, m1, term, x_ref=[0.5, 0], horizon_hint=k, min_exact=k)
+    assert s1.qp_solves == 1 and s1.horizon == k and np.allclose(s1.u_bar, s.u_bar)
+    s2 = mpc.solve_transition(x0, m1, term, x_ref=[0.5, 0], horizon_hint=k, min_exact=k - 2)
+    assert s2.horizon == k and s2.qp_solves == 2          # probes k - 1 only
+    wrong = mpc.solve_transition(x0, m1, term, x_ref=[0.5, 0], horizon_hint=k + 3, min_exact=k + 3)
+    assert wrong.status == "optimal" and wrong.horizon == k + 3 and wrong.terminal_reached
+    assert m2.contains(np.concatenate([wrong.x_bar[-1], wrong.u_terminal]))
+
+
 def test_pwa_mode_sequence_reaches_goal_several_cells_away():
     cells = pwa_cells()
     lookup = {m.key: m for m in cells}
@@ -181,6 +201,69 @@ def test_pwa_mode_sequence_reaches_goal_several_cells_away():
             break
     assert np.all(np.abs(x - goal) <= 0.05)
     assert {"cell0", "cell1", "cell2", "cell3"} <= visited
+
+
+@pytest.mark.parametrize("with_terminal", [True, False])
+def test_mode_sequence_shortcut_gives_the_iterations_result(with_terminal):
+    """solve_sequence's shortcut (the final QP of the initial modes, accepted when no cell or
+    added terminal row is active and its rollout keeps the modes) returns what the iteration
+    returns, with fewer QPs."""
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=20,
+                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
+                  gain=K)
+    goal = np.array([1.5, 0.0])
+    term = terminal_box(goal - 0.05, goal + 0.05) if with_terminal else None
+    x, u_init, taken = np.array([-1.7, 0.0]), None, 0
+    E = np.diag([1e-4, 1e-4])
+    for step in range(40):
+        s = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, u_init=u_init, error_set=E)
+        r = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, u_init=u_init, error_set=E,
+                               shortcut=False)
+        assert s.status == r.status and s.horizon == r.horizon
+        assert [m.key for m in s.modes] == [m.key for m in r.modes]
+        assert np.allclose(s.u_bar, r.u_bar, atol=1e-8) and np.allclose(s.x_bar, r.x_bar, atol=1e-8)
+        assert np.allclose(s.tube_halfwidth, r.tube_halfwidth)
+        if s.info.get("shortcut"):
+            taken += 1
+            assert s.qp_solves == 1 < r.qp_solves
+        md = locate(np.concatenate([x, s.u_bar[0]]))
+        x = md.A @ x + md.B @ s.u_bar[0] + md.c
+        u_init = s.u_bar[1:]
+    assert taken > 0
+
+
+def test_duplicate_rows_are_merged_without_changing_the_feasible_set():
+    """Rows equal in (G, Gx) (a cell's state bound on a domain wall) are merged into one QP row
+    with the least right-hand side: same feasible set as all rows."""
+    A, B, c = double_integrator()
+    H, h = box([-2, -1, -1], [0.5, 1.5, 1])       # x1 >= -2 and x2 <= 1.5 lie on domain walls
+    md = Mode(A, B, c, H, h, "a")
+    mpc = make_mpc(A, B, N=6, eps=0.01)
+    term = terminal_box([0.2, -0.2], [0.4, 0.2])
+    prob = mpc._problem([md] * 6, term, True, True)
+    assert prob["row_order"] is not None and prob["qp"].A.shape[0] < prob["G"].shape[0]
+    x0 = np.array([-0.5, 0.2])
+    GG = np.hstack([prob["G"], prob["Gx"]])
+    b_full = prob["g"] - prob["t0"] - prob["Gx"] @ x0
+    b_qp = np.minimum.reduceat(b_full[prob["row_order"]], prob["row_starts"])
+    GG_qp = GG[prob["row_order"][prob["row_starts"]]]
+    assert np.allclose(GG_qp[:, :prob["nv"]], prob["qp"].A, rtol=0, atol=0)
+    assert np.unique(GG_qp, axis=0).shape[0] == GG_qp.shape[0]      # no duplicate left
+    for i in range(GG.shape[0]):
+        # each full row is a QP row with the same coefficients and no larger right-hand side
+        j = np.flatnonzero(np.all(GG_qp == GG[i], axis=1))
+        assert j.size == 1 and b_qp[j[0]] <= b_full[i]
+    for j in range(GG_qp.shape[0]):
+        # each QP row is the tightest of its full rows
+        rows = np.flatnonzero(np.all(GG == GG_qp[j], axis=1))
+        assert b_qp[j] == b_full[rows].min()
 
 
 def test_barrier_cell_is_avoided():

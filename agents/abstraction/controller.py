@@ -5,7 +5,10 @@
 Scheme (tube-MPC with a propagated nominal):
 * The nominal state x_bar is propagated by the nominal model: after each step x_bar <- the plan's
   x_bar_1, and the error set E (zonotope, starts at {0}) <- (A - B K) E + W (order-reduced outer
-  approximation), or stays the fixed tube Z.  Each step re-solves the QP from (x_bar, E).
+  approximation), or stays the fixed tube Z.  Each step re-solves the QP from (x_bar, E); for a
+  one-cell transition (``mode``) without re-initialisation that problem is the previous one shifted,
+  so the shortest-horizon search skips the horizons below the previous exact one - 1
+  (``TubeMPC.solve_transition(min_exact=...)``, needs the MPC's own gain): one QP per step.
 * The nominal is re-initialised at the measured state (x_bar = x, E = {0}) when the error leaves the
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
@@ -61,6 +64,9 @@ class HybridController:
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         self.mpc = mpc
         n, m = mpc.n, mpc.m
+        # the shift argument of ``TubeMPC.solve_transition(min_exact=...)`` needs the error set
+        # propagated with the gain the MPC tightens with
+        self._own_gain = gain is None
         if gain is None:
             self._gain = mpc.gain
         elif callable(gain):
@@ -76,6 +82,8 @@ class HybridController:
         self.max_generators = max_generators or 8 * n
         self.tube_tol = tube_tol
         self._goal: dict = {}
+        self._AK: dict = {}                   # mode key -> A - B K_e
+        self._W = np.diag(mpc.eps)            # generators of W
         self.reset()
 
     # ------------------------------------------------------------ goal / state
@@ -89,6 +97,7 @@ class HybridController:
         self._goal = dict(mode=mode, terminal=terminal, modes=None if modes is None else list(modes),
                           locate=locate, allowed=allowed, x_ref=x_ref, u_ref=u_ref)
         self._hint = None
+        self._min_exact = None
 
     def reset(self, x=None):
         self.x_bar = None if x is None else np.asarray(x, float).copy()
@@ -96,6 +105,7 @@ class HybridController:
         self.plan: MPCSolution | None = None
         self._plan_step = 0
         self._hint = None
+        self._min_exact = None
         self.last_u = None
         self.saturations = 0
         self.steps = 0
@@ -113,7 +123,7 @@ class HybridController:
     def _error_box(self):
         if self._fixed_Z is not None:
             return np.abs(self._fixed_Z).sum(1)
-        return np.abs(self.E).sum(1)
+        return np.abs(self.E) @ np.ones(self.E.shape[1])   # (faster than .sum(1) for small E)
 
     @property
     def _fixed_Z(self):
@@ -123,14 +133,17 @@ class HybridController:
         Z = self.mpc.fixed_tube(md) if md is not None and self.mpc._K is not None else None
         return None if Z is None else Z[0]
 
-    def _solve(self, x_bar):
+    def _solve(self, x_bar, shifted=False):
+        """Solve for the goal from the nominal ``x_bar``; ``shifted``: the nominal and error set
+        are the previous solution's step 1 (no re-initialisation, no fallback in between)."""
         g = self._goal
         if not g:
             raise ValueError("call set_transition(...) before step()")
         N = self.mpc.N
         if g["mode"] is not None:
             sol = self.mpc.solve_transition(x_bar, g["mode"], g["terminal"], g["x_ref"], g["u_ref"],
-                                            self.E, horizon_hint=self._hint)
+                                            self.E, horizon_hint=self._hint,
+                                            min_exact=self._min_exact if shifted else None)
         elif g["modes"] is not None:
             ms = g["modes"][:N] + [g["modes"][-1]] * max(0, N - len(g["modes"]))
             sol = self.mpc.solve(x_bar, ms, g["terminal"], g["x_ref"], g["u_ref"], self.E,
@@ -153,17 +166,17 @@ class HybridController:
         """One control step at measured state x -> (u, StepInfo).  Never raises on solver failure."""
         t0 = time.perf_counter()
         x = np.asarray(x, float).ravel()
-        if x.size != self.mpc.n or not np.all(np.isfinite(x)):
+        if x.size != self.mpc.n or not np.isfinite(x).all():
             raise ValueError(f"state must be a finite vector of length {self.mpc.n}, got {x}")
         reinit = False
         E_saved, x_bar_saved = self.E, self.x_bar
         if self.x_bar is None or self.reinit == "always":
             reinit = True
-        elif np.any(np.abs(x - self.x_bar) > self._error_box() + self.tube_tol):
+        elif (np.abs(x - self.x_bar) > self._error_box() + self.tube_tol).any():
             reinit = True
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-        sol = self._solve(self.x_bar)
+        sol = self._solve(self.x_bar, shifted=not reinit)
         if not sol.ok and not reinit:
             reinit = True
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
@@ -177,8 +190,14 @@ class HybridController:
             u_bar, x_next, md = sol.u_bar[0], sol.x_bar[1], sol.modes[0]
             box = sol.tube_halfwidth[0]
             self._hint = max(sol.horizon - 1, 1)
+            # solve_transition found sol.horizon the shortest exact horizon: next step's shifted
+            # problem misses the terminal constraint below sol.horizon - 1
+            self._min_exact = sol.horizon - 1 if (
+                self._own_gain and self._goal["mode"] is not None and sol.status == "optimal") \
+                else None
         else:
             self.fallbacks += 1
+            self._min_exact = None
             p, k = self.plan, self._plan_step + 1
             if p is not None and p.u_bar is not None and k < len(p.u_bar):
                 status = "fallback_shifted"
@@ -198,8 +217,8 @@ class HybridController:
                 self.plan = None
         K = self._gain(md) if md is not None else None
         u = u_bar - K @ (x - self.x_bar) if K is not None else np.array(u_bar, float)
-        u_sat = np.clip(u, self.u_low, self.u_high)
-        saturated = bool(np.any(np.abs(u_sat - u) > 1e-12))
+        u_sat = np.minimum(np.maximum(u, self.u_low), self.u_high)
+        saturated = bool((np.abs(u_sat - u) > 1e-12).any())
         self.saturations += saturated
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
                         np.array(u_bar, float), np.array(box, float), saturated, reinit,
@@ -209,10 +228,12 @@ class HybridController:
         if x_next is None:
             self.x_bar = None
         else:
-            A, B, _ = affine_map(md)
-            AK = A - B @ K
-            self.E = reduce_zonotope(np.hstack([AK @ self.E, np.diag(self.mpc.eps)]),
-                                     self.max_generators)
+            key = mode_key(md)
+            AK = self._AK.get(key)
+            if AK is None:   # closed loop of the mode (its map and gain are fixed, as the MPC's
+                A, B, _ = affine_map(md)   # QP cache assumes)
+                AK = self._AK[key] = A - B @ K
+            self.E = reduce_zonotope(np.hstack([AK @ self.E, self._W]), self.max_generators)
             self.x_bar = np.array(x_next, float)
         self.last_u = u_sat
         self.steps += 1

@@ -42,9 +42,15 @@ start it lengthens while the slack does not rise, then shortens while it does no
 exact horizon it gallops down (1, 2, 4, ... steps) and bisects to the shortest exact one (exact
 horizons form an interval).  When no Nt meets the terminal set, the solved relaxed solution with
 the least slack is returned with status "relaxed": the terminal constraint is then only a cost, so
-the controller still progresses.  Each QP's H and constraint matrix depend only on the mode
+the controller still progresses.  ``min_exact`` skips the probes of horizons known to be inexact:
+``HybridController`` passes the previous exact horizon - 1 when the problem is the previous one
+shifted (no re-initialisation), since a k-step exact plan of the shifted problem, prepended with
+the applied u_bar_0, would have been a (k + 1)-step exact plan of the previous one (its error set
+E_1 is contained in the propagated E_0', so the shifted constraints are at least as tight); the
+search then costs one QP per step.  Each QP's H and constraint matrix depend only on the mode
 sequence, terminal set and flags (the cache key): x0, the references and E_0 enter its vectors,
 and a cached problem keeps its DAQP workspace (``qp.DenseQP``), so a cache hit costs one solve.
+A mode's gain, affine map and cell rows are cached per mode key (a mode is immutable).
 
 Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): roll the current input
 sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
@@ -54,7 +60,10 @@ mode's tightened polytope, and the last predicted state in a mode too (the calle
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
-(status "short_horizon"), else "infeasible" (the controller then falls back).
+(status "short_horizon"), else "infeasible" (the controller then falls back).  Shortcut (same
+result, one QP): the final QP of the initial modes is solved first; when none of the rows the
+iteration's QP lacks is active at its solution and its rollout keeps the modes, it is what the
+iteration would return (see ``solve_sequence``).
 """
 from __future__ import annotations
 
@@ -127,9 +136,10 @@ def reduce_zonotope(G: np.ndarray, max_generators: int) -> np.ndarray:
     if q <= max_generators:
         return G
     keep = max(max_generators - n, 0)
-    score = np.abs(G).sum(0) - np.abs(G).max(0)
+    aG = np.abs(G)
+    score = aG.sum(0) - aG.max(0)
     order = np.argsort(-score)
-    box = np.abs(G[:, order[keep:]]).sum(1)
+    box = aG[:, order[keep:]].sum(1)
     return np.hstack([G[:, order[:keep]], np.diag(box)])
 
 
@@ -207,7 +217,7 @@ def _vec(v, n, name, allow_inf=False):
         v = np.full(n, float(v[0]))
     if v.size != n:
         raise ValueError(f"{name} must have {n} entries, got {v.size}")
-    if np.any(np.isnan(v)) or (not allow_inf and not np.all(np.isfinite(v))):
+    if not (np.isfinite(v).all() if not allow_inf else not np.isnan(v).any()):
         raise ValueError(f"{name} contains NaN" + ("" if allow_inf else " or inf"))
     return v
 
@@ -270,10 +280,47 @@ class TubeMPC:
         # nominal restarts at the measured state each step: only u_bar_0 is applied, untightened)
         self.tighten_inputs = bool(tighten_inputs)
         self._Z: dict = {}
+        self._gains: dict = {}     # mode key -> K (callable gain)
+        self._maps: dict = {}      # mode key -> (A, B, c)
+        self._blocks: dict = {}    # mode key -> cell rows (``_cell_block``)
+        self._try_shortcut = True  # solve_sequence: try the shortcut (see there)
 
     # ------------------------------------------------------------ gains / tube
     def gain(self, mode) -> np.ndarray:
-        return self._K if self._gain_fn is None else np.asarray(self._gain_fn(mode), float)
+        """K of ``mode`` (a callable gain is asked once per mode key: a mode's gain is fixed, as
+        the QP cache already assumes)."""
+        if self._gain_fn is None:
+            return self._K
+        k = mode_key(mode)
+        K = self._gains.get(k)
+        if K is None:
+            K = self._gains[k] = np.asarray(self._gain_fn(mode), float)
+        return K
+
+    def _map(self, mode):
+        """``affine_map(mode)``, cached per mode key."""
+        k = mode_key(mode)
+        abc = self._maps.get(k)
+        if abc is None:
+            abc = self._maps[k] = affine_map(mode)
+        return abc
+
+    def _cell_block(self, mode, i, K):
+        """(Hx, Hu, h, C) of a mode's joint polytope, C = (Hx - Hu K) * tighten mask the tightening
+        directions; cached per mode key (``i``: the step, for the error message)."""
+        k = mode_key(mode)
+        blk = self._blocks.get(k)
+        if blk is None:
+            H, h = joint_polytope(mode)
+            n, m = self.n, self.m
+            if H.shape[1] != n + m:
+                raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
+            Hx, Hu = H[:, :n], H[:, n:]
+            C = Hx - Hu @ K
+            if self.tighten_rows is not None:
+                C = C * np.asarray(self.tighten_rows(mode), bool)[:, None]
+            blk = self._blocks[k] = (Hx, Hu, h, C)
+        return blk
 
     def fixed_tube(self, mode):
         """mRPI outer approximation for the constant gain on ``mode`` (None if unavailable)."""
@@ -307,7 +354,7 @@ class TubeMPC:
     def _build(self, modes, terminal, cell_constraints, soft, Zfix):
         n, m = self.n, self.m
         Nt = len(modes)
-        maps = [affine_map(md) for md in modes]
+        maps = [self._map(md) for md in modes]
         Ks = [self.gain(md) for md in modes]
         joint_T = terminal is not None and terminal.joint
         nu = Nt * m + (m if joint_T else 0)
@@ -358,35 +405,24 @@ class TubeMPC:
             fc[nu] += 0.5 * self.soft_weight
         Hc, Fx, fc, Fr, Fu = 2 * Hc, 2 * Fx, 2 * fc, 2 * Fr, 2 * Fu
         # constraints: rows (Gx_row, Gu_row) per step with tightening directions C (rows x n)
-        G_rows, g_rows, Gx_rows, C_rows, step_rows = [], [], [], [], []
         lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
         lb_dirs = []  # (var index, K row, step) for input bounds
         I = np.eye(n)
         fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
         domain = (np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
                   np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False, None)
-        cell_blocks: dict = {}   # per mode key: (Hx, Hu, h, False, mask) of its joint polytope
-
-        def cell_block(i):
-            k = mode_key(modes[i])
-            if k not in cell_blocks:
-                H, h = joint_polytope(modes[i])
-                if H.shape[1] != n + m:
-                    raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
-                mask = None if self.tighten_rows is None else np.asarray(self.tighten_rows(modes[i]), bool)
-                cell_blocks[k] = (H[:, :n], H[:, n:], h, False, mask)
-            return cell_blocks[k]
-
-        step_slices = []
-        r0 = 0
+        # rows per step i: the cell of sigma_i (i < Nt, ``cell_constraints``), the domain (i > 0),
+        # the terminal set (i = Nt); each as (Hx, Hu, h, C) with C = (Hx - Hu K) * mask the
+        # tightening directions, then assembled for all steps at once below
+        blocks = []          # (Hx, Hu, h, C, step, kind: 0 cell, 1 domain, 2 terminal)
+        dom = (domain[0], domain[1], domain[2], domain[0])
         for i in range(Nt + 1):
             last = i == Nt
-            blocks = []
             K = Ks[min(i, Nt - 1)]
             if not last and cell_constraints:
-                blocks.append(cell_block(i))
+                blocks.append((*self._cell_block(modes[i], i, Ks[i]), i, 0))
             if i > 0:
-                blocks.append(domain)
+                blocks.append((*dom, i, 1))
             if last and terminal is not None:
                 Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
                 if terminal.joint:
@@ -394,47 +430,51 @@ class TubeMPC:
                         raise ValueError("joint terminal polytope needs n + m columns")
                     K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
                     mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
-                    blocks.append((Ht[:, :n], Ht[:, n:], ht, True, mask))
+                    Hx, Hu = Ht[:, :n], Ht[:, n:]
                 else:
                     if Ht.shape[1] != n:
                         raise ValueError("state terminal polytope needs n columns")
-                    blocks.append((Ht, np.zeros((Ht.shape[0], m)), ht, True, None))
-            r1 = r0 + sum(b[0].shape[0] for b in blocks)
-            step_slices.append((i, slice(r0, r1)))
-            r0 = r1
-            for Hx, Hu, h, is_term, mask in blocks:
-                if Hx.shape[0] == 0:
-                    continue
-                G = Hx @ T[i]
-                if Hu.any():
-                    j = i if not last else Nt
-                    G[:, j * m:(j + 1) * m] += Hu
-                if is_term and nv > nu:
-                    G[:, nu] -= 1.0
-                G_rows.append(G)
-                g_rows.append(h - Hx @ d[i])
-                Gx_rows.append(Hx @ S[i])
+                    Hx, Hu, mask = Ht, np.zeros((Ht.shape[0], m)), None
                 Ci = Hx - Hu @ K
                 if mask is not None:
                     Ci = Ci * mask[:, None]
-                C_rows.append(Ci)
-                step_rows.append(np.full(Hx.shape[0], i))
+                blocks.append((Hx, Hu, ht, Ci, i, 2))
             if i < Nt or joint_T:
                 lb_dirs.append((i, K))
-        Gm = np.vstack(G_rows) if G_rows else np.zeros((0, nv))
-        gm = np.concatenate(g_rows) if g_rows else np.zeros(0)
-        Gx = np.vstack(Gx_rows) if Gx_rows else np.zeros((0, n))
-        C = np.vstack(C_rows) if C_rows else np.zeros((0, n))
-        rstep = np.concatenate(step_rows) if step_rows else np.zeros(0, int)
+        blocks = [b for b in blocks if b[0].shape[0]]
+        if blocks:
+            Hx_all = np.vstack([b[0] for b in blocks])
+            Hu_all = np.vstack([b[1] for b in blocks])
+            h_all = np.concatenate([b[2] for b in blocks])
+            C = np.vstack([b[3] for b in blocks])
+            rstep = np.concatenate([np.full(b[0].shape[0], b[4]) for b in blocks])
+            kind = np.concatenate([np.full(b[0].shape[0], b[5]) for b in blocks])
+        else:
+            Hx_all, Hu_all, C = np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, n))
+            h_all, rstep, kind = np.zeros(0), np.zeros(0, int), np.zeros(0, int)
+        is_term = kind == 2
+        # x_i = S_i x0 + T_i v + d_i, so a row (hx, hu) of step i reads
+        # (hx T_i + hu at input block i [- slack]) v <= h - hx d_i - (hx S_i) x0
+        Gm = np.einsum("rj,rjk->rk", Hx_all, T[rstep])
+        hu_rows = np.flatnonzero(Hu_all.any(1))
+        if hu_rows.size:   # input block i (the terminal's u_N is block Nt)
+            cols = rstep[hu_rows, None] * m + np.arange(m)
+            Gm[hu_rows[:, None], cols] += Hu_all[hu_rows]
+        if nv > nu:
+            Gm[is_term, nu] -= 1.0
+        gm = h_all - np.einsum("rj,rj->r", Hx_all, d[rstep])
+        Gx = np.einsum("rj,rjk->rk", Hx_all, S[rstep])
         # tightening of the general rows for E_0 = {0}, and per-row maps for E_0 != {0}
         Wg_all = Wg
+        ones = np.ones(max(Nt * n, 1))
         if Zfix is not None:
             t0 = np.abs(C @ Zfix).sum(1)
             M0 = None
         else:
-            t0 = np.zeros(C.shape[0])
-            for i, rows in step_slices:
-                t0[rows] = np.abs(C[rows] @ Wg_all[i]).sum(1)
+            Wpad = np.zeros((Nt + 1, n, Nt * n))   # W-part generators of E_i, zero-padded
+            for i in range(1, Nt + 1):
+                Wpad[i, :, :Wg[i].shape[1]] = Wg[i]
+            t0 = np.abs(np.einsum("rj,rjk->rk", C, Wpad[rstep])) @ ones[:Nt * n]
             M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
         # input bounds: u_i in U tightened by h_E(K_j row)
         Krows = []
@@ -443,7 +483,7 @@ class TubeMPC:
         if Zfix is not None:
             box0 = np.tile(np.abs(Zfix).sum(1), (Nt + 1, 1))
         else:
-            box0 = np.array([np.abs(Wg_all[i]).sum(1) for i in range(Nt + 1)])
+            box0 = np.abs(Wpad) @ ones[:Nt * n]
         if nv > nu:
             lb[nu] = 0.0
         KPhi = np.zeros((nu, n))
@@ -453,7 +493,7 @@ class TubeMPC:
             if Zfix is not None:
                 ti = np.abs(K @ Zfix).sum(1)
             else:
-                ti = np.abs(K @ Wg_all[i]).sum(1)
+                ti = np.abs(K @ Wg_all[i]) @ ones[:Wg_all[i].shape[1]]
                 KPhi[sl] = K @ Phi[i]
             if not self.tighten_inputs:
                 ti = np.zeros_like(ti)
@@ -475,14 +515,31 @@ class TubeMPC:
         order = starts = None
         G_qp = Gm
         if Gm.shape[0]:
-            _, first, inv = np.unique(np.hstack([Gm, Gx]), axis=0, return_index=True,
-                                      return_inverse=True)
+            # group equal rows by a projection on fixed irrational weights (a 1-D sort, much
+            # cheaper than np.unique(axis=0)); a collision of unequal rows (checked) falls back
+            GG = np.hstack([Gm, Gx])
+            proj = (GG * np.sqrt(np.arange(2.0, GG.shape[1] + 2.0))).sum(1)
+            _, first, inv = np.unique(proj, return_index=True, return_inverse=True)
+            if first.size < GG.shape[0] and not np.array_equal(GG, GG[first][inv.ravel()]):
+                _, first, inv = np.unique(GG, axis=0, return_index=True, return_inverse=True)
             if first.size < Gm.shape[0]:
-                inv = inv.ravel()
+                # groups in the order of their first row
+                rank = np.empty(first.size, int)
+                rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+                inv = rank[inv.ravel()]
                 order = np.argsort(inv, kind="stable")
                 starts = np.searchsorted(inv[order], np.arange(first.size))
                 G_qp = Gm[order[starts]]
+        # E_0 != {0}: one stacked map (n columns) to the row tightenings (M0), the input-bound
+        # tightenings (KPhi, one row per variable) and the tube half-widths (Phi), so a solve
+        # turns E_0's generators G0 into all three with one product: |Mall G0| 1.
+        Mall = None
+        if Zfix is None:
+            KPhi_v = np.zeros((nv, n)); KPhi_v[:nu] = KPhi
+            Mall = np.vstack([M0, KPhi_v, Phi.reshape(-1, n)])
         return dict(qp=DenseQP(Hc, G_qp, solver=self.solver), row_order=order, row_starts=starts,
+                    Mall=Mall, nrows=Gm.shape[0], is_cell=kind == 0, is_term=is_term,
+                    Fxr=np.hstack([Fx, Fr]), g_t0=gm - t0,
                     const=const, Cz=Cz, cz=cz,
                     F=np.hstack([Fx, Fr, Fu]),
                     S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
@@ -546,17 +603,23 @@ class TubeMPC:
         ``finish=False`` only the status and the terminal slack are filled in (the horizon search
         needs no more); ``_finish`` completes the solution it keeps."""
         nv, nu = prob["nv"], prob["nu"]
-        t = prob["t0"]
         lb, ub = prob["lb0"], prob["ub0"]
+        box_add = None
         if G0 is not None and not prob["fixed"]:
-            t = t + np.abs(prob["M0"] @ G0).sum(1)
-            ti = np.abs(prob["KPhi"] @ G0).sum(1)
-            lb, ub = lb.copy(), ub.copy()
-            lb[:nu] += ti
-            ub[:nu] -= ti
-        z = np.concatenate([x0, x_ref, u_ref])
-        f = prob["F"] @ z + prob["fc"]
-        b = prob["g"] - t - prob["Gx"] @ x0
+            # support values of E_0 = G0 B_inf in every direction at once: rows, inputs, tube
+            # (a product with ones: numpy's sum over a short last axis is several times slower)
+            sup = np.abs(prob["Mall"] @ G0) @ np.ones(G0.shape[1])
+            r = prob["nrows"]
+            t = prob["t0"] + sup[:r]
+            ti = sup[r:r + nv]
+            lb, ub = lb + ti, ub - ti
+            box_add = sup[r + nv:]
+            b = prob["g"] - t - prob["Gx"] @ x0
+        else:
+            t = prob["t0"]
+            b = prob["g_t0"] - prob["Gx"] @ x0
+        f = prob["Fxr"] @ np.concatenate([x0, x_ref]) + prob["Fu"] @ u_ref + prob["fc"]
+        sol_b = b
         if prob["row_order"] is not None:
             b = np.minimum.reduceat(b[prob["row_order"]], prob["row_starts"])
         res = prob["qp"].solve(f, b, lb, ub, x0=warm)
@@ -571,17 +634,21 @@ class TubeMPC:
                 sol.status = "relaxed"
             sol.info["v"] = v
         sol.info["_objective"] = res.objective
+        sol.info["_box_add"] = box_add
+        sol.info["_b"] = sol_b
         if finish:
-            self._finish(sol, prob, x0, z, G0)
+            self._finish(sol, prob, x0, x_ref, u_ref)
         sol.solve_time = time.perf_counter() - t_start
         return sol
 
-    def _finish(self, sol, prob, x0, z, G0):
+    def _finish(self, sol, prob, x0, x_ref, u_ref):
         """Tube cross-sections, nominal trajectory, inputs and the cost J of (33) of a solve."""
         Nt, nu, m = prob["Nt"], prob["nu"], self.m
         box = prob["box0"]
-        if G0 is not None and not prob["fixed"]:
-            box = box + np.abs(prob["Phi"] @ G0).sum(2)
+        box_add = sol.info.pop("_box_add", None)
+        sol.info.pop("_b", None)
+        if box_add is not None:
+            box = box + box_add.reshape(box.shape)
         sol.tube_halfwidth = box
         objective = sol.info.pop("_objective", np.inf)
         v = sol.info.get("v")
@@ -589,19 +656,26 @@ class TubeMPC:
             sol.x_bar = (prob["S2"] @ x0 + prob["T2"] @ v + prob["d2"]).reshape(Nt + 1, self.n)
             sol.u_bar = v[:Nt * m].reshape(Nt, m)
             sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
+            z = np.concatenate([x0, x_ref, u_ref])
             sol.cost = float(objective + z @ (prob["Cz"] @ z) + prob["cz"] @ z + prob["const"]["dd"])
 
     # ------------------------------------------------------------ paper form with horizon search
     def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
-                         error_set=None, horizon_hint: int | None = None) -> MPCSolution:
+                         error_set=None, horizon_hint: int | None = None,
+                         min_exact: int | None = None) -> MPCSolution:
         """Paper's one-cell transition: every step in ``mode``, terminal in ``terminal``.
 
         Shortest horizon Nt <= N meeting the terminal constraint exactly (see module docstring);
-        "relaxed" if none does.
+        "relaxed" if none does.  ``min_exact``: horizons below it are known to miss the terminal
+        constraint (``HybridController`` passes the previous exact horizon - 1 when this problem
+        is the previous one shifted by a step: same goal, x0 = its x_bar_1, error set propagated
+        with the MPC's gain -- a feasible k-step plan here, prepended with the applied u_bar_0,
+        would be a feasible (k+1)-step plan there); they are not probed.
         """
         t_start = time.perf_counter()
         N = self.N
         h = max(N // 2, 1) if horizon_hint is None else int(min(max(horizon_hint, 1), N))
+        lo_known = 0 if min_exact is None else int(min(max(min_exact, 1), h)) - 1
         results: dict[int, MPCSolution] = {}
         x0 = _vec(x0, self.n, "x0")
         x_ref, u_ref = self._refs(x_ref, u_ref)
@@ -623,8 +697,8 @@ class TubeMPC:
             # Exact horizons form an interval (reaching the next cell in j steps means reaching
             # it in j + 1 while the tube grows slowly), so gallop down (k, k - 1, k - 3, ...) to
             # the first inexact horizon, then bisect between it and the last exact one.
-            hi, lo, step = k + 1, 0, 1               # hi exact; lo inexact (0: none found)
-            while hi - step >= 1:
+            hi, lo, step = k + 1, lo_known, 1        # hi exact; lo inexact (0: none found)
+            while hi - step > lo:
                 s2 = run(hi - step)
                 if s2.status != "optimal":
                     lo = hi - step
@@ -678,14 +752,24 @@ class TubeMPC:
                     break
         if best is None:
             best = s
-        self._finish(best, results[best.horizon][1], x0, np.concatenate([x0, x_ref, u_ref]), G0)
-        best = MPCSolution(**{**best.__dict__, "info": dict(best.info)})
+        self._finish(best, results[best.horizon][1], x0, x_ref, u_ref)
         if best.status == "optimal" and best.horizon < N:
             best.info["shortened"] = True
         best.qp_solves = len(results)
         best.qp_iterations = sum(r.qp_iterations for r, _ in results.values())
         best.solve_time = time.perf_counter() - t_start
         return best
+
+    @staticmethod
+    def _extra_rows_inactive(prob, sol, terminal_rows: bool, tol: float = 1e-9) -> bool:
+        """Whether the cell rows (and with ``terminal_rows`` the terminal rows) of a solved
+        problem all hold with slack > tol at its solution (so none is active)."""
+        extra = prob["is_cell"] | prob["is_term"] if terminal_rows else prob["is_cell"]
+        if not extra.any():
+            return True
+        v = sol.info["v"]
+        slack = sol.info["_b"][extra] - prob["G"][extra] @ v
+        return bool((slack > tol * (1.0 + np.abs(sol.info["_b"][extra]))).all())
 
     # ------------------------------------------------------------ mode-sequence iteration
     def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
@@ -701,7 +785,7 @@ class TubeMPC:
                 md = prev
             if md is None:
                 return None, None
-            A, B, c = affine_map(md)
+            A, B, c = self._map(md)
             x = A @ x + B @ u + c
             modes.append(md)
             xs.append(x)
@@ -711,10 +795,11 @@ class TubeMPC:
     def solve_sequence(self, x0, locate: Callable, allowed: Callable | None = None,
                        terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
                        u_init=None, max_iter: int = 5, horizon: int | None = None,
-                       current_mode=None) -> MPCSolution:
+                       current_mode=None, shortcut: bool = True) -> MPCSolution:
         """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
         previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
-        gives no allowed mode."""
+        gives no allowed mode.  ``shortcut=False``: never take the shortcut (same result, more
+        QPs; for checks)."""
         t_start = time.perf_counter()
         N = self.N if horizon is None else int(horizon)
         x0 = _vec(x0, self.n, "x0")
@@ -729,7 +814,33 @@ class TubeMPC:
         if modes is None:
             return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
                                solve_time=time.perf_counter() - t_start)
-        it = 0
+        G0 = self._error_gens(error_set)
+        # Shortcut, same result as the iteration below: solve the final QP of the initial modes
+        # first.  If none of its rows that the iteration's QP lacks (the cells' rows; the
+        # terminal rows when the caller gives no terminal set) is active, its solution also
+        # solves the iteration's QP (KKT: those multipliers are 0; the terminal input u_N is then
+        # decoupled), so when it rolls out to the same modes the iteration would stop at once
+        # and solve this very QP.  Tried while it pays: after a shortcut, or after an iteration
+        # whose modes agreed within two solves (the previous call's outcome; speed only).
+        fast, sig0 = None, tuple(mode_key(md) for md in modes)
+        if shortcut and self._try_shortcut:
+            k_md = modes[N - 1]
+            term = terminal if terminal is not None else terminal_from_mode(
+                k_md, tighten=None if self.tighten_rows is None else self.tighten_rows(k_md))
+            fast_prob = self._problem(modes, term, True, terminal is not None)
+            fast = self._solve(fast_prob, x0, modes, term, x_ref, u_ref, G0, None, t_start,
+                               finish=False)
+            qp_solves += 1; qp_it += fast.qp_iterations
+            if fast.ok and self._extra_rows_inactive(fast_prob, fast, terminal is None):
+                u_fast = fast.info["v"][:N * self.m].reshape(N, self.m)
+                fast_modes, _ = self.rollout_modes(x0, u_fast, locate, allowed, current_mode)
+                if [mode_key(a) for a in fast_modes] == [mode_key(b) for b in modes]:
+                    self._finish(fast, fast_prob, x0, x_ref, u_ref)
+                    fast.mode_iterations, fast.qp_solves, fast.qp_iterations = 1, qp_solves, qp_it
+                    fast.info["shortcut"] = True
+                    fast.solve_time = time.perf_counter() - t_start
+                    return fast
+        it, same = 0, False
         for it in range(1, max_iter + 1):
             s = self.solve(x0, modes, terminal, x_ref, u_ref, error_set, cell_constraints=False,
                            terminal_soft=terminal is not None)
@@ -741,6 +852,7 @@ class TubeMPC:
             modes = new_modes
             if same:
                 break
+        self._try_shortcut = bool(same and it <= 2)
         # Final solves, every step in its mode's tightened polytope: the iterated modes first,
         # then (if they admit no feasible QP at any horizon) the modes of the initial inputs and
         # of u_ref held, which start from cells the state is known to reach.
@@ -762,9 +874,13 @@ class TubeMPC:
                 md = cand[min(k, N - 1)]
                 term = terminal if terminal is not None else terminal_from_mode(
                     md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
-                final = self.solve(x0, cand[:k], term, x_ref, u_ref, error_set,
-                                   cell_constraints=True, terminal_soft=terminal is not None)
-                qp_solves += 1; qp_it += final.qp_iterations
+                if fast is not None and k == N and sig == sig0:   # the shortcut's QP: solved
+                    final, fast = fast, None
+                    self._finish(final, fast_prob, x0, x_ref, u_ref)
+                else:
+                    final = self.solve(x0, cand[:k], term, x_ref, u_ref, error_set,
+                                       cell_constraints=True, terminal_soft=terminal is not None)
+                    qp_solves += 1; qp_it += final.qp_iterations
                 if final.ok:
                     if k < N and final.status == "optimal":
                         final.status = "short_horizon"
