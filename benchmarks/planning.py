@@ -16,9 +16,9 @@ each with n_max = 1 and 2; the exact planner: Dijkstra and A* (same heuristic, c
 cost) with n_max = 1 (facet neighbours) and n_max = 2 over the facet walk (exact for one hidden
 layer, multi-bit moves only through free cells); ``--flips2`` adds A* over all flips (BCO's graph,
 which may cut a barrier's corner; slow). One A* run uses the joint-space distance instead.
-Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (and
-the part spent in complex.cell(), which leaves out the facet LPs of complex.neighbours) and the gap
-to the exact optimum of the same n_max and cost.
+Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (wall;
+``cpu_seconds``: process CPU time, steadier on a shared machine; ``complex_cell_seconds``: the part
+spent building cells and their neighbours) and the gap to the exact optimum of the same n_max and cost.
 """
 from __future__ import annotations
 
@@ -89,13 +89,13 @@ def run(name, fn, make_complex, task, n_max, joint=False, **kw):
     heuristic = BoxDistanceHeuristic(cost.cost, *box) if (kw.pop("guided", False) and box) else None
     if heuristic is not None:
         kw["heuristic"] = heuristic
-    t0, c0 = time.perf_counter(), cx.stats.get("seconds", 0.0)
+    t0, p0, c0 = time.perf_counter(), time.process_time(), cx.stats.get("seconds", 0.0)
     plan = fn(cx, labels.initial, labels.is_target, labels.is_barrier, cost, n_max=n_max, **kw)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - p0
     return {"planner": name, "n_max": n_max, "cost": "joint" if joint else "state", "status": plan.status,
             "path_cost": plan.total_cost if math.isfinite(plan.total_cost) else None,
             "cells_on_path": len(plan.keys), "expanded": plan.expanded,
-            "cost_evaluations": plan.cost_evaluations, "lps": plan.lps, "seconds": round(wall, 4),
+            "cost_evaluations": plan.cost_evaluations, "lps": plan.lps, "seconds": round(wall, 4), "cpu_seconds": round(cpu, 4),
             "complex_cell_seconds": round(cx.stats.get("seconds", 0.0) - c0, 4),
             "reason": plan.reason}
 
@@ -176,7 +176,8 @@ def main(argv=None) -> int:
         for r in runs:
             print(f"{r['planner']:>16} n_max={r['n_max']} {r['cost']} {r['status']:>16} cost={r['path_cost']} "
                   f"gap={r.get('gap')} path={r['cells_on_path']} exp={r['expanded']} "
-                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s (cell() {r['complex_cell_seconds']}s)")
+                  f"evals={r['cost_evaluations']} lps={r['lps']} {r['seconds']}s (cpu {r['cpu_seconds']}s, "
+                  f"cells {r['complex_cell_seconds']}s)")
     return 0
 
 

@@ -251,3 +251,62 @@ def test_essential_rows_equal_facet_lp_decision():
         assert np.allclose(np.einsum("ij,ij->i", full.A[idx], pts), full.b[idx], atol=1e-9)
         assert np.all(full.contains(pts, tol=1e-9)) and np.all(rad > cx.tol)
     assert n_rows > 500
+
+
+def _regions_with_duplicates():
+    H = np.vstack([np.eye(2), -np.eye(2)])
+    return [(H, np.array([1.0, 0.5, 0.0, 0.5])), (H, np.array([0.0, 0.5, 1.0, 0.5])),
+            (np.array([[1.0, 0], [2.0, 0]]), np.array([0.2, 0.4]))]
+
+
+def test_cells_built_by_flips_equal_fresh_cells():
+    """Neighbours are built from their parent's rows (one sign flipped, duplicate merging
+    re-checked): rows, bits and Chebyshev ball equal a fresh build of the same pattern, exactly."""
+    net = random_net(4, (10,), n_state=2, seed=11)
+    lo, hi = unit_domain(4)
+    H = np.vstack([np.eye(2), -np.eye(2)])
+    regions = [(H, np.array([0.5, 0.6, 0.1, 0.3])), (H, np.array([0.2, 0.1, 0.7, 0.4]))]   # x, y
+    cx = CellComplex(net, lo, hi, regions=regions)  # groups of parallel rows of equal sizes
+    cells = cx.flood(max_cells=400)
+    for key, c in cx._cache.items():              # every flip built on the way, empty ones too
+        fresh = CellComplex(net, lo, hi, regions=regions).cell(key_pattern(key))
+        assert (c is None) == (fresh is None)
+        if c is None:
+            continue
+        assert np.array_equal(c.full_polytope.A, fresh.full_polytope.A)
+        assert np.array_equal(c.full_polytope.b, fresh.full_polytope.b)
+        assert np.array_equal(c.full_bits, fresh.full_bits)
+        assert np.array_equal(c.centre, fresh.centre) and c.radius == fresh.radius
+    region_bits = np.concatenate(cx.region_bits)
+    assert any(np.any(c.pattern[region_bits] != nb.pattern[region_bits])
+               for c in cells[:40] for nb in cx.neighbours(c))     # flips of duplicated region faces
+    assert len(cx._layouts) > 1                                    # duplicate merging differed
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_neighbours_are_the_nonempty_flips_across_facets(seed):
+    """One hidden layer: neighbours (minrep + flipped cells, no facet LP in the generic case) are
+    exactly the non-empty one-bit flips across rows whose facet LP radius is > tol, and equal
+    those of the general path (certificates, crossings, facet LPs)."""
+    net = random_net(4, (12,), n_state=2, seed=20 + seed)
+    lo, hi = unit_domain(4)
+    regions = _regions_with_duplicates() if seed == 0 else None
+    cx, slow = CellComplex(net, lo, hi, regions=regions), _generic_complex(net, lo, hi, regions)
+    oracle = CellComplex(net, lo, hi, regions=regions)
+    n = 0
+    for cell in cx.enumerate()[:50]:
+        got = [nb.key for nb in cx.neighbours(cell)]
+        assert got == [nb.key for nb in slow.neighbours(cell.pattern)]
+        full = oracle.cell(cell.pattern).full_polytope
+        want = []
+        for i in range(full.n_rows):
+            bit = int(oracle.cell(cell.pattern).full_bits[i])
+            if bit < 0 or full.facet_radius(i)[1] <= cx.tol:
+                continue
+            q = cell.pattern.copy()
+            q[bit] = ~q[bit]
+            if oracle.cell(q) is not None:
+                want.append(pattern_key(q))
+        assert [k for k in got if sum(a != b for a, b in zip(k, cell.key)) == 1] == want
+        n += len(want)
+    assert n > 100

@@ -102,13 +102,18 @@ class GeometricCost:
 
     def __init__(self, n_state: Any = None, *, joint: bool = False, dims: Sequence[int] | None = None):
         self.dims = _dims_of(n_state, dims, joint)
+        # leading coordinates 0..k-1: a slice (a view) picks the same values as the index array
+        d = self.dims
+        self._pick = (slice(None) if d is None else slice(0, d.size)
+                      if np.array_equal(d, np.arange(d.size)) else d)
 
     def project(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=float)
-        return z if self.dims is None else z[self.dims]
+        return z[self._pick]
 
     def __call__(self, from_cell: Any, to_cell: Any) -> float:
-        return float(np.linalg.norm(self.project(to_cell.centre) - self.project(from_cell.centre)))
+        d = self.project(to_cell.centre) - self.project(from_cell.centre)
+        return math.sqrt(d.dot(d))     # == np.linalg.norm(d) (numpy computes sqrt(d.d)), faster
 
 
 class BoxDistanceHeuristic:
@@ -131,4 +136,5 @@ class BoxDistanceHeuristic:
         p = self.cost.project(cell.centre)
         if p.shape != self.low.shape:
             raise ValueError(f"box has {self.low.size} coordinates, the cost measures {p.size}")
-        return float(np.linalg.norm(p - np.clip(p, self.low, self.high)))
+        q = p - np.minimum(np.maximum(p, self.low), self.high)      # p - clip(p, low, high)
+        return math.sqrt(q.dot(q))

@@ -18,6 +18,12 @@ Two ways to get cells, the same :class:`Cell` objects:
   and every Chebyshev centre found so far) decide most splits without an LP: a child holding a
   witness with slack > tol is non-empty.  Only a side with no witness costs one Chebyshev LP.
 * lazy, :meth:`cell_at`, :meth:`cell`, :meth:`neighbours` (Def. 11), cached.
+
+One hidden layer (fixed hyperplanes, the planner's hot path): a cell's rows are sign flips of a
+precomputed table; a neighbour is built from its parent's Chebyshev-form rows with one row negated
+(duplicate merging redone only within that row's group of parallel rows), and the facets of a
+cell are decided by DAQP's minrep (redundant rows) and the flipped cells themselves (a non-empty
+flip proves the facet), so a neighbour query costs one minrep and one Chebyshev LP per new cell.
 """
 
 from __future__ import annotations
@@ -59,6 +65,8 @@ class Cell:
         self._ball = ball
         self._ess = None
         self._affine = None
+        # fixed hyperplanes: table row signs, the rows kept (_Layout) and the Chebyshev form
+        self._signs = self._layout = self._form = None
 
     def __repr__(self) -> str:
         return f"Cell({self.key})"
@@ -228,6 +236,8 @@ class CellComplex:
         self._walls = (wall_A, np.r_[upper, -lower])
         self._row_bits = np.r_[np.full(2 * d, -1), np.arange(self.n_bits)]
         self._table = False     # fixed-hyperplane row data, built on first use (_row_table)
+        self._layouts: dict[tuple, _Layout] = {}
+        self._kept_memo: dict[tuple, tuple] = {}   # (id(parent layout), group signs) -> rows kept
 
     # ------------------------------------------------------------------ bits and hyperplanes
     def bit_hyperplanes(self, pattern) -> tuple[np.ndarray, np.ndarray]:
@@ -300,16 +310,32 @@ class CellComplex:
         iu, ju = np.nonzero(np.triu(np.abs(G) > 1.0 - 1e-14, 1))   # rows that may be duplicates
         const_bits = np.flatnonzero(np.linalg.norm(S, axis=1) <= 1e-12)
         rb = self._row_bits[keep]
+        row_of_bit = np.full(self.n_bits, -1, dtype=np.int64)     # table row of each bit (-1: constant)
+        row_of_bit[rb[rb >= 0]] = np.flatnonzero(rb >= 0)
         self._table = dict(N=N, nb=nb, bits=rb, bit_rows=np.flatnonzero(rb >= 0), row_bit=rb[rb >= 0],
                            norms=np.linalg.norm(N, axis=1), pn=np.sqrt(np.maximum(1.0 - G ** 2, 0.0)),
                            dup_i=iu, dup_j=ju, dup_g=G[iu, ju], const_bits=const_bits,
-                           const_s0=s0[const_bits], all_rows=np.arange(keep.size))
+                           const_s0=s0[const_bits], all_rows=np.arange(keep.size), row_of_bit=row_of_bit,
+                           in_dup=np.isin(np.arange(keep.size), np.r_[iu, ju]),
+                           dup_groups=_dup_groups(iu, ju, G[iu, ju], nb))
+        self._table["row_of_bit_list"] = row_of_bit.tolist()
+        self._table["in_dup_list"] = self._table["in_dup"].tolist()
         return self._table
+
+    def _signs(self, p: np.ndarray, t: dict) -> np.ndarray:
+        """Row signs of pattern p in the table (+1: walls and bits 0, -1: bits 1)."""
+        sg = np.ones(t["nb"].size)
+        sg[t["bit_rows"]] = np.where(p[t["row_bit"]], -1.0, 1.0)
+        return sg
 
     def _fixed_cell_polytope(self, p: np.ndarray, t: dict) -> tuple[HPolytope, np.ndarray]:
         """cell_polytope for fixed hyperplanes (see :meth:`_row_table`): same rows, same order."""
-        sg = np.ones(t["nb"].size)
-        sg[t["bit_rows"]] = np.where(p[t["row_bit"]], -1.0, 1.0)
+        poly, layout, _ = self._fixed_rows(p, t, self._signs(p, t))
+        return poly, layout.bits
+
+    def _fixed_rows(self, p: np.ndarray, t: dict, sg: np.ndarray):
+        """(polytope, row layout, Chebyshev form) of pattern p with table row signs sg; the
+        polytope's rows are views into the Chebyshev form [A, ||a||; 0, 1], [b, r_max]."""
         A = t["N"] * sg[:, None]
         b = t["nb"] * sg
         sel = t["all_rows"]
@@ -328,13 +354,16 @@ class CellComplex:
         if cb.size:             # constant bit: 0 <= -+s0 must hold, and bit 1 iff s0 >= 0
             pc, s0 = p[cb], t["const_s0"]
             infeasible = bool(np.any(np.where(pc, s0 < 0, s0 > 0)) or np.any(pc != (s0 >= 0)))
-        poly = HPolytope(A, b, normalised=True, infeasible=infeasible)
-        if sel is t["all_rows"]:
-            poly.with_row_data(t["norms"], t["pn"])
-        else:
-            pn = t["pn"]
-            poly.with_row_data(t["norms"][sel], lambda: pn[np.ix_(sel, sel)])
-        return poly, t["bits"][sel]
+        layout = self._layout(tuple(sel.tolist()))
+        form = lp.chebyshev_form(A, b, norms=layout.norms)
+        return layout.polytope(form, infeasible), layout, form
+
+    def _layout(self, rows: tuple) -> "_Layout":
+        """The shared row layout of the table rows `rows` (sorted), made on first use."""
+        layout = self._layouts.get(rows)
+        if layout is None:
+            layout = self._layouts[rows] = _Layout(self._table, np.array(rows, dtype=np.int64))
+        return layout
 
     # ------------------------------------------------------------------ lazy queries
     def cell(self, pattern) -> Cell | None:
@@ -345,18 +374,79 @@ class CellComplex:
             self.stats["cache_hits"] += 1
             return self._cache[key]
         t0, l0 = time.perf_counter(), lp.COUNTER["lps"]
-        poly, bits = self.cell_polytope(p)
-        centre, radius = poly.chebyshev_ball()
+        cell = self._build(p.copy(), key)
+        self.stats["lps"] += lp.COUNTER["lps"] - l0
+        self.stats["seconds"] += time.perf_counter() - t0
+        return cell
+
+    def _build(self, p: np.ndarray, key: str, sg: np.ndarray | None = None, rowdata=None) -> Cell | None:
+        """Build, count and cache the cell of a checked pattern p (owned by the cell) not in the
+        cache.  Fixed hyperplanes: `sg` its table row signs, `rowdata` its (polytope, layout,
+        Chebyshev form), when already known."""
+        t = self._row_table()
+        layout = form = None
+        if rowdata is not None:
+            poly, layout, form = rowdata
+        elif t is not None:
+            sg = self._signs(p, t) if sg is None else sg
+            poly, layout, form = self._fixed_rows(p, t, sg)
+        else:
+            poly, bits = self.cell_polytope(p)
+        if form is not None:
+            bits = layout.bits
+            ball = (None, -np.inf) if poly._infeasible else lp.chebyshev_ball_form(*form)
+            poly._ball = ball
+        else:
+            ball = poly.chebyshev_ball()
         cell = None
-        if radius > self.tol:
-            cell = Cell(self, p.copy(), centre, poly, bits, (centre, radius))
+        if ball[1] > self.tol:
+            cell = Cell(self, p, ball[0], poly, bits, ball, key=key)
+            cell._signs, cell._layout, cell._form = sg, layout, form
             self.stats["cells_built"] += 1
         else:
             self.stats["empty"] += 1
         self._cache[key] = cell
-        self.stats["lps"] += lp.COUNTER["lps"] - l0
-        self.stats["seconds"] += time.perf_counter() - t0
         return cell
+
+    def _flip(self, cell: Cell, bit: int) -> Cell | None:
+        """The cell of `cell`'s pattern with `bit` flipped (cached; built if new)."""
+        k = cell.key
+        key = k[:bit] + ("0" if k[bit] == "1" else "1") + k[bit + 1:]
+        if key in self._cache:
+            self.stats["cache_hits"] += 1
+            return self._cache[key]
+        q = cell.pattern.copy()
+        q[bit] = not q[bit]
+        sg = rowdata = None
+        if cell._form is not None:
+            t = self._table
+            sg = cell._signs.copy()
+            r = t["row_of_bit_list"][bit]
+            if r >= 0:
+                sg[r] = -sg[r]
+                layout = cell._layout
+                infeasible = cell._full._infeasible        # constant bits are not flipped here
+                if not t["in_dup_list"][r]:
+                    # the same rows are kept and only row r changes sign (negation is exact:
+                    # these are the arrays _fixed_rows would give)
+                    Ac, bc = cell._form[0].copy(), cell._form[1].copy()
+                    pos = layout.pos[r]
+                    Ac[pos, :-1] = -Ac[pos, :-1]
+                    bc[pos] = -bc[pos]
+                    rowdata = (layout.polytope((Ac, bc), infeasible), layout, (Ac, bc))
+                else:
+                    # duplicate merging redone within row r's group of parallel rows only
+                    group = t["dup_groups"][r]
+                    memo = (id(layout), id(group), tuple(sg[group[0]].tolist()))  # group signs decide
+                    rows = self._kept_memo.get(memo)
+                    if rows is None:
+                        rows = self._kept_memo[memo] = _kept_rows(group, sg, layout.pos)
+                    layout = self._layout(rows)
+                    rows = layout.rows
+                    form = lp.chebyshev_form(t["N"][rows] * sg[rows, None], t["nb"][rows] * sg[rows],
+                                             norms=layout.norms)
+                    rowdata = (layout.polytope(form, infeasible), layout, form)
+        return self._build(q, key, sg, rowdata)
 
     def in_domain(self, z, tol: float = 1e-9) -> bool:
         z = np.asarray(z, dtype=float)
@@ -401,23 +491,59 @@ class CellComplex:
             self.stats["seconds"] = sec0 + time.perf_counter() - t0
 
     def _neighbours(self, cell: Cell) -> list[Cell]:
+        if self._row_table() is not None:
+            facets = self._bit_facets(cell)
+            A = cell._full.A
+        else:
+            poly = cell.polytope
+            A, bits = poly.A, cell.facet_bits
+            facets = [(row, self._flip(cell, int(bits[row])), cell.facet_points[row], cell.facet_radii[row])
+                      for row in np.flatnonzero(bits >= 0).tolist()]
         out, seen = [], set()
-        for row, bit in enumerate(cell.facet_bits):
-            if bit < 0:
-                continue
-            q = cell.pattern.copy()
-            q[bit] = ~q[bit]
-            nb = self.cell(q)
+        for row, nb, point, radius in facets:
             if nb is None:   # degenerate: several bits share this facet; step across it
-                a = cell.polytope.A[row]
-                step = min(1e-6 * float(np.max(self.upper - self.lower)), 0.5 * cell.facet_radii[row])
-                z = cell.facet_points[row] + step * a
+                step = min(1e-6 * float(np.max(self.upper - self.lower)), 0.5 * float(radius))
+                z = point + step * A[row]
                 if not self.in_domain(z):
                     continue
                 nb = self.cell(self.bits_at(z))
             if nb is not None and nb.key not in seen and nb.key != cell.key:
                 seen.add(nb.key)
                 out.append(nb)
+        return out
+
+    def _bit_facets(self, cell: Cell) -> list:
+        """Essential bit rows of `cell` for fixed hyperplanes, in row order: (row of the full
+        polytope, flipped cell, facet point, facet radius); the point/radius (a relative-interior
+        point of the facet, its in-hyperplane Chebyshev radius) only where the flipped cell is
+        empty (None), as the facet LP gives them.
+
+        Exact decisions, one LP-free proof each way for almost every row: DAQP's minrep proves the
+        (strongly) redundant rows; for the others a non-empty flipped cell (a candidate neighbour,
+        needed anyway) proves the facet: it keeps every other row, so the hull of both cells'
+        Chebyshev balls lies in the cell without row i and meets hyperplane i in a ball of radius
+        >= min(both radii) > tol.  Only a row with an empty flip (weakly redundant, or several
+        bits sharing the facet) costs the facet LP.  Domain walls give no neighbour: not tested."""
+        t = self._table
+        if cell._form is None:          # a cell from enumerate()/load(): attach its table rows
+            sg = self._signs(cell.pattern, t)
+            poly, layout, form = self._fixed_rows(cell.pattern, t, sg)
+            poly._ball = cell._ballc()
+            cell._full, cell._bits = poly, layout.bits
+            cell._signs, cell._layout, cell._form = sg, layout, form
+        L, full = cell._layout, cell._full
+        if L.brows.size == 0:
+            return []
+        red = lp.redundant_rows(full.A, full.b)
+        out = []
+        for i in L.brows[~red[L.brows]].tolist():
+            nb = self._flip(cell, L.bit_of[i])
+            if nb is not None:
+                out.append((i, nb, None, None))
+                continue
+            p, r = full.facet_radius(i)                           # the exact facet LP
+            if r > self.tol:
+                out.append((i, None, p, r))
         return out
 
     def flood(self, start=None, progress: bool = False, max_cells: int | None = None) -> list[Cell]:
@@ -632,7 +758,10 @@ class CellComplex:
         """True iff `cell` lies inside region r (all of region r's bits are 0; refined complexes)."""
         if not 0 <= r < len(self.region_bits):
             raise ValueError(f"region index r={r} out of range (0..{len(self.region_bits) - 1})")
-        return not bool(np.any(cell.pattern[self.region_bits[r]]))
+        bits = self.region_bits[r]
+        if bits.size == 0:
+            return True
+        return "1" not in cell.key[bits[0]: bits[-1] + 1]     # a region's bits are contiguous
 
     def cell_meets(self, cell: Cell, region_H, region_h) -> bool:
         """True iff the cell's state footprint meets {x : H x <= h} in a full-dimensional set."""
@@ -687,6 +816,64 @@ class CellComplex:
     def cells(self) -> list[Cell]:
         """The non-empty cells built so far (cache)."""
         return [c for c in self._cache.values() if c is not None]
+
+
+class _Layout:
+    """The table rows a cell keeps (fixed hyperplanes; shared by every cell keeping the same rows,
+    which depends on its pattern only through duplicate merging): their bits, norms, projected
+    norms pn[i, j] = ||a_j - (a_i.a_j) a_i|| (sign-independent), the bit rows and the position
+    of each table row."""
+
+    __slots__ = ("rows", "bits", "bit_of", "norms", "pn", "brows", "pos")
+
+    def __init__(self, t: dict, rows: np.ndarray):
+        self.rows = rows
+        self.bits = t["bits"][rows]
+        self.bit_of = self.bits.tolist()
+        self.norms = t["norms"][rows]
+        self.pn = t["pn"][np.ix_(rows, rows)]
+        self.brows = np.flatnonzero(self.bits >= 0)
+        self.pos = {int(r): i for i, r in enumerate(rows.tolist())}
+
+    def polytope(self, form, infeasible: bool) -> HPolytope:
+        """The cell's full polytope from its Chebyshev form (rows are views into it)."""
+        Ac, bc = form
+        poly = HPolytope(Ac[:-1, :-1], bc[:-1], normalised=True, infeasible=infeasible)
+        return poly.with_row_data(self.norms, self.pn)
+
+
+def _dup_groups(iu, ju, g, nb) -> dict:
+    """Per table row that has duplicates: (rows of its group, [(i, j, G_ij, nb_i, nb_j)] of the
+    group's duplicate pairs), groups being the connected components of the pairs."""
+    parent = {}
+
+    def root(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    for i, j in zip(iu.tolist(), ju.tolist()):
+        parent[root(i)] = root(j)
+    groups: dict[int, tuple[list, list]] = {}
+    for i, j, gij in zip(iu.tolist(), ju.tolist(), g.tolist()):
+        groups.setdefault(root(i), ([], []))[1].append((i, j, gij, float(nb[i]), float(nb[j])))
+    for x in list(parent):
+        groups[root(x)][0].append(x)
+    return {x: groups[root(x)] for x in parent}
+
+
+def _kept_rows(group, sg: np.ndarray, kept: dict) -> tuple:
+    """The table rows a pattern keeps (sorted) when only the signs of `group`'s rows may have
+    changed from a pattern keeping `kept`: the rule of _fixed_rows (of duplicate rows keep the
+    tightest, the first on ties) applied to the group's pairs."""
+    rows, pairs = group
+    lose = set()
+    for i, j, gij, bi, bj in pairs:
+        si, sj = float(sg[i]), float(sg[j])
+        if si * sj * gij > 1.0 - 1e-14:
+            lose.add(i if bj * sj < bi * si else j)
+    inside = set(rows)
+    return tuple(sorted([x for x in kept if x not in inside] + [x for x in rows if x not in lose]))
 
 
 def _pack(act: np.ndarray, n_w: int) -> np.ndarray:

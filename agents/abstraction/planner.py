@@ -127,24 +127,26 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
         return
     seen = {cell.key}
     frontier = [cell]
+    base_bits = int(cell.key, 2)      # |S_m xor S_n| = popcount of the xor of the keys (bit strings)
     for level in range(1, n_max + 1):
         nxt = []
         for c in frontier:
             nbs = None if memo is None else memo.get(c.key)
             if nbs is None:
-                nbs = complex_.neighbours(c.pattern)
+                nbs = complex_.neighbours(c)
                 if memo is not None:
                     memo[c.key] = nbs
             for nb in nbs:
                 if nb.key in seen:
                     continue
-                d = int(np.count_nonzero(np.asarray(nb.pattern, dtype=bool) ^ base))
-                if d == level:  # monotone: one more differing bit than its predecessor
+                # monotone: one more differing bit than its predecessor
+                if (int(nb.key, 2) ^ base_bits).bit_count() == level:
                     seen.add(nb.key)
                     nxt.append(nb)
         nxt.sort(key=lambda c: c.key)
         yield from nxt
-        frontier = nxt if through is None else [c for c in nxt if through(c)]
+        if level < n_max:
+            frontier = nxt if through is None else [c for c in nxt if through(c)]
 
 
 # --------------------------------------------------------------------------- plan
