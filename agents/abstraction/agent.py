@@ -130,6 +130,9 @@ class AbstractionAgent:
                                 max_steps=cfg.max_expansions)
         timing["plan_s"] = time.perf_counter() - t
         self._set_route(self.active_plan)
+        t = time.perf_counter()
+        self._precompute_gains(self.active_plan)
+        timing["gains_s"] = time.perf_counter() - t
         self.report = {
             "samples": self.samples, "error_heldout": stats,
             "epsilon": self.epsilon.tolist(), "epsilon_bound": f"{cfg.safety_factor} x heldout_max"
@@ -139,6 +142,15 @@ class AbstractionAgent:
             "timing": timing, "plan": self._plan_summary(),
         }
         return self
+
+    def _precompute_gains(self, plan) -> None:
+        """Minimax gains (35)-(49) of the plan's cells, offline: each costs a gamma bisection and
+        a GARE solve (~15 ms), which would otherwise land on the first control step in that cell.
+        Cells off the plan that the mode sequence enters still get theirs on first use."""
+        if plan is None:
+            return
+        for key in plan.keys:
+            self._gain(self.complex.cell(key_pattern(key)))
 
     def _collect(self, seed, progress):
         from na_envs.data import chirp_experiment, sample_transitions
@@ -205,6 +217,7 @@ class AbstractionAgent:
                 self._gains[key] = g
             return g.K
 
+        self._gain = gain
         if cfg.tighten not in ("all", "safety"):
             raise ValueError(f"unknown tighten {cfg.tighten!r}; expected 'all' or 'safety'")
         n_neurons = self.network.n_neurons
