@@ -25,7 +25,7 @@ ENV_IDS = {
     "na_envs/InvertedPendulum-v0": ("na_envs.inverted_pendulum:InvertedPendulumEnv", 300),
     "na_envs/Leg-v0": ("na_envs.leg:LegEnv", 300),
     "na_envs/Parking-v0": ("na_envs.parking:ParkingEnv", 200),
-    "na_envs/Swingup-v0": ("na_envs.swingup:SwingupEnv", 500),
+    "na_envs/Swingup-v0": ("na_envs.swingup:SwingupEnv", 1000),
 }
 
 for _env_id, (_entry_point, _steps) in ENV_IDS.items():

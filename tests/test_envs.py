@@ -46,6 +46,7 @@ def test_make_with_module_prefix_in_a_fresh_process_imports_no_agents_nor_mujoco
 
     code = ("import sys, gymnasium; env = gymnasium.make('na_envs:na_envs/Vehicle-v0'); env.reset(seed=0); "
             "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
+            "assert 'highway_env' not in sys.modules and 'dm_control' not in sys.modules, 'simulator imported'; "
             "assert not [m for m in sys.modules if m.split('.')[0] == 'agents'], 'agents imported'; print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
