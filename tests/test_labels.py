@@ -166,3 +166,28 @@ def test_plan_on_refined_complex_avoids_obstacle(seed):
     assert "target" in aut.cells[plan.keys[-1]].labels
     assert not any("barrier" in aut.cells[k].labels for k in plan.keys)
     assert WeightedAutomaton.from_json(aut.to_json()) == aut
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_refined_labels_exact_with_flush_and_shared_faces(seed):
+    """An obstacle flush with the target (right face on the target's left face) and a second
+    obstacle sharing its face planes: the labels stay exact (region bits keep their own faces even
+    where faces coincide) and the target is reached through the coincident face."""
+    flush = Box(np.array([-0.3, 0.3]), np.array([0.6, 0.8]))      # right face x = 0.6 = target's left
+    mirror = Box(np.array([-0.3, -0.8]), np.array([0.6, -0.3]))    # shares x = -0.3 and x = 0.6
+    task = Task(np.array([-0.8, 0.0]), TARGET, (flush, mirror))
+    cx = CellComplex(net(seed), -np.ones(3), np.ones(3), regions=[TARGET, flush, mirror])
+    assert cx.plane_groups
+    lab = label_cells(cx, task)
+    assert lab.target_index == 0 and lab.obstacle_index == [1, 2]
+    for z in samples(seed=seed):
+        cell, x = cx.cell_at(z), z[:2]
+        in_obs = any(o.contains(x, 1e-6)[0] for o in (flush, mirror))
+        out_obs = all(not o.contains(x, -1e-6)[0] for o in (flush, mirror))
+        assert (not in_obs or lab.is_barrier(cell)) and (not out_obs or not lab.is_barrier(cell))
+        if TARGET.contains(x, 1e-6)[0]:
+            assert lab.is_target(cell)
+        if not TARGET.contains(x, -1e-6)[0]:
+            assert not lab.is_target(cell)
+    plan = shortest_path(cx, lab.initial, lab.is_target, lab.is_barrier, GeometricCost(2))
+    assert plan.status == "reached"

@@ -310,3 +310,90 @@ def test_neighbours_are_the_nonempty_flips_across_facets(seed):
         assert [k for k in got if sum(a != b for a, b in zip(k, cell.key)) == 1] == want
         n += len(want)
     assert n > 100
+
+
+def _box(xl, xh, yl, yh):
+    return np.vstack([np.eye(2), -np.eye(2)]), np.array([xh, yh, -xl, -yl])
+
+
+def coplanar_scene(shift=0.0):
+    """Target [0.6, 1] x [-0.2, 0.2]; obstacles A (y >= 0.3) and B (y <= -0.3) whose right faces
+    x = 0.6 are flush with the target's left face (opposite orientation) and whose left faces
+    x = -0.3 (+ shift for B) lie on one plane; C, beside A, shares A's bottom and top face planes
+    y = 0.3, y = 0.8.  Rows: target 0-3, A 4-7, B 8-11, C 12-15 (x_hi, y_hi, -x_lo, -y_lo)."""
+    return [_box(0.6, 1.0, -0.2, 0.2), _box(-0.3, 0.6, 0.3, 0.8), _box(-0.3 + shift, 0.6, -0.8, -0.3),
+            _box(-0.9, -0.6, 0.3, 0.8)]
+
+
+def _expected_groups(cx, regions):
+    """Region bits on one plane, from the rows' exact values (normalised, up to sign)."""
+    rows = np.vstack([np.c_[H, -h] for H, h in regions])
+    bits = np.concatenate(cx.region_bits)
+    groups = {}
+    for k, r in zip(bits.tolist(), rows):
+        if cx._bit_const[k] >= 0:
+            continue
+        r = r / np.linalg.norm(r[:2])
+        r = r if r[np.flatnonzero(r[:2])[0]] > 0 else -r
+        groups.setdefault(tuple(np.round(r, 9)), []).append(k)
+    return sorted(g for g in groups.values() if len(g) > 1)
+
+
+@pytest.mark.parametrize("hidden", [(6,), (4, 4)])
+def test_coincident_faces_flip_together(hidden):
+    """Faces of several regions on one plane (same or opposite orientation) form one plane group;
+    a cell's neighbour across that plane flips every bit of the group (the one-bit flip is empty),
+    the flood over neighbours reaches every cell, and region membership stays exact."""
+    rng = np.random.default_rng(0)
+    net = random_net(3, hidden, n_state=2, seed=3)
+    lo, hi = unit_domain(3)
+    regions = coplanar_scene()
+    cx = CellComplex(net, lo, hi, regions=regions)
+    groups = sorted(g.tolist() for g in cx.plane_groups)
+    assert groups == _expected_groups(cx, regions)
+    assert [2, 4, 8] in [[k - cx.n_neurons for k in g] for g in groups]      # flush faces
+    cells = cx.enumerate()
+    keys = {c.key for c in cells}
+    assert keys == {c.key for c in CellComplex(net, lo, hi, regions=regions).flood()}
+    across = 0
+    for cell in cells:
+        nbs = cx.neighbours(cell)
+        assert all(nb is not None and nb.radius > cx.tol for nb in nbs)
+        for nb in nbs:
+            diff = np.flatnonzero(cell.pattern != nb.pattern)
+            assert cx.plane_distance(cell, nb) == 1
+            assert tuple(diff.tolist()) == cx.flip_set(int(diff[0]))
+            if diff.size > 1:
+                across += 1
+                for k in diff:                         # each single flip is empty
+                    q = cell.pattern.copy()
+                    q[k] = ~q[k]
+                    assert cx.cell(q) is None
+        for r in range(len(regions)):
+            Z = points_in_cell(cell, 10, rng)
+            H, h = regions[r]
+            assert np.all(np.all(Z[:, :2] @ H.T <= h, axis=1) == cx.cell_inside_region(cell, r))
+    assert across > 0
+    if len(hidden) == 1:    # one layer: the neighbours are exactly the cells one hyperplane away
+        for cell in cells[:30]:
+            want = {k for k in keys if k != cell.key and cx.plane_distance(cell.key, k) == 1}
+            assert {nb.key for nb in cx.neighbours(cell)} == want
+
+
+def test_plane_groups_tolerance_and_generic_case():
+    """Faces within 2 tol of each other over D are one plane; 1e-3 apart they are not; a generic
+    complex has no groups and every flip set is a single bit."""
+    net = random_net(3, (6,), n_state=2, seed=3)
+    lo, hi = unit_domain(3)
+    near = CellComplex(net, lo, hi, regions=coplanar_scene(shift=0.5e-7))
+    far = CellComplex(net, lo, hi, regions=coplanar_scene(shift=1e-3))
+    sizes = lambda cx: sorted(len(g) for g in cx.plane_groups)   # noqa: E731
+    assert sizes(near) == [2, 2, 2, 3]
+    assert sizes(far) == [2, 2, 3]        # B's left face is off A's
+    plain = CellComplex(net, lo, hi, regions=[_box(-0.3, 0.6, 0.3, 0.8)])
+    assert plain.plane_groups == []
+    assert all(plain.flip_set(k) == (k,) for k in range(plain.n_bits))
+    a, b = plain.enumerate()[:2]
+    assert plain.plane_distance(a, b) == int(np.sum(a.pattern != b.pattern))
+    with pytest.raises(ValueError, match="bit"):
+        plain.flip_set(plain.n_bits)

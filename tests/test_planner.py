@@ -298,3 +298,55 @@ def test_multi_bit_moves_across_barrier_corners_only_in_flips_mode():
     assert bco_plan(cx, start, {target.key}, barrier, cost, n_max=2, candidates="facets").status == "stalled"
     free = shortest_path(cx, start, {target.key}, {grid_cell(cx, 1, 0).key}, cost, n_max=2, candidates="facets")
     assert free.keys == [start.key, target.key]
+
+
+def _box(xl, xh, yl, yh):
+    return np.vstack([np.eye(2), -np.eye(2)]), np.array([xh, yh, -xl, -yl])
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("n_max", [1, 2])
+def test_coincident_faces_keep_free_space_connected(seed, n_max):
+    """Two obstacles sharing face planes (left and bottom faces on x = -0.4 and y = -0.3, mirror
+    images in y sharing the target's width) and an obstacle face flush with the target's face
+    (x = 0.5, opposite orientation): crossing such a plane flips several bits at once and is ONE
+    move.  Both candidate modes, the planners and networkx Dijkstra on the fully enumerated graph
+    (edges: cells one..n_max hyperplanes apart) agree; the plan crosses a coincident plane."""
+    from agents.abstraction.labels import label_cells
+    from agents.abstraction.planner import move_distance
+    rng = np.random.default_rng(seed)
+    target = _box(0.5, 0.9, -0.3, 0.3)
+    regions = [target, _box(-0.4, 0.5, 0.3, 0.8), _box(-0.4, 0.5, -0.8, -0.3)]
+    W = rng.normal(size=(5, 3))
+    cx = make_complex(W, rng.uniform(-0.5, 0.5, 5), -np.ones(3), np.ones(3), n_state=2, regions=regions)
+    assert any(len(g) == 3 for g in cx.plane_groups)          # flush: target left, both right faces
+    labels = label_cells(cx, initial_state=[-0.8, 0.0], target=target, obstacles=regions[1:])
+    cells = cx.enumerate()
+    start, cost = labels.initial, GeometricCost(2)
+    barrier = {c.key for c in cells if labels.is_barrier(c)}
+    targets = {c.key for c in cells if labels.is_target(c)}
+    g = nx.DiGraph()
+    for a, b in itertools.permutations([c for c in cells if c.key not in barrier], 2):
+        if 1 <= cx.plane_distance(a, b) <= n_max:
+            g.add_edge(a.key, b.key, weight=cost(a, b))
+    opt = exact_optimum(g, start, targets)
+    assert math.isfinite(opt)
+    for mode in ("facets", "flips"):
+        plan = shortest_path(cx, start, labels.is_target, labels.is_barrier, cost, n_max=n_max,
+                             candidates=mode)
+        assert plan.status == "reached"
+        assert plan.total_cost == pytest.approx(opt)
+        steps = list(zip(plan.keys, plan.keys[1:]))
+        assert all(1 <= move_distance(cx, a, b) <= n_max for a, b in steps)
+        assert all(b not in barrier and cx.cell(pattern_of(b)) is not None for a, b in steps)
+        assert plan.keys[-1] in targets
+        if n_max == 1:
+            assert any(hamming(a, b) > 1 for a, b in steps)     # a coincident crossing is used
+    for c in cells[:8]:     # the walk and Alg. 1's flips find the same candidates
+        assert {x.key for x in candidate_cells(cx, c, n_max, "facets")} == \
+            {x.key for x in candidate_cells(cx, c, n_max, "flips")}
+    bco = bco_plan(cx, start, labels.is_target, labels.is_barrier, cost, n_max=n_max, max_steps=100,
+                   heuristic=lambda c: float(np.linalg.norm(c.centre[:2] - [0.7, 0.0])))
+    if bco.reached:
+        assert bco.total_cost >= opt - 1e-9
+        assert all(1 <= move_distance(cx, a, b) <= n_max for a, b in zip(bco.keys, bco.keys[1:]))

@@ -11,6 +11,14 @@ coordinates, face r has s_r(z) = H_r x - h_r (zeros for the input columns), so b
 A face that does not cut D (its slab within D is thinner than 2 tol, e.g. a box face lying on a
 domain wall, or a face outside D) keeps its bit, constant on D; it never splits a cell.
 
+Coincident faces: faces of several regions (or a face and a first-layer neuron) may lie on one
+hyperplane (two boxes sharing a face plane, an obstacle face flush with the target's, heading
+slices sharing an edge).  Each face keeps its own bit (so `region_bits` and region membership are
+unchanged), and such bits form a plane group (:meth:`CellComplex._plane_data`): crossing the plane
+flips every bit of the group at once, so a neighbour (Def. 11) flips its facet bit's
+:meth:`CellComplex.flip_set`, and the planners count a group as one flip
+(:meth:`CellComplex.plane_distance`).  With no coincident faces every flip set is one bit.
+
 Two ways to get cells, the same :class:`Cell` objects:
 
 * eager, :meth:`CellComplex.enumerate`: the BSP of Fig. 6, bit by bit (layer by layer for deep
@@ -137,9 +145,7 @@ class Cell:
             bit = bits[i]
             if bit < 0:
                 continue
-            q = self.pattern.copy()
-            q[bit] = ~q[bit]
-            nb = self._cx.cell(q)
+            nb = self._cx._flip(self, self._cx.flip_set(int(bit)))
             if nb is None:
                 continue
             w = nb.centre - c
@@ -238,6 +244,7 @@ class CellComplex:
         self._table = False     # fixed-hyperplane row data, built on first use (_row_table)
         self._layouts: dict[tuple, _Layout] = {}
         self._kept_memo: dict[tuple, tuple] = {}   # (id(parent layout), group signs) -> rows kept
+        self._planes = None     # coincident-plane groups, built on first use (_plane_data)
 
     # ------------------------------------------------------------------ bits and hyperplanes
     def bit_hyperplanes(self, pattern) -> tuple[np.ndarray, np.ndarray]:
@@ -246,6 +253,79 @@ class CellComplex:
         if self._R.shape[0] == 0:
             return G, g
         return np.vstack([G, self._R]), np.concatenate([g, self._r0])
+
+    # ------------------------------------------------------------------ coincident planes
+    @property
+    def plane_groups(self) -> list[np.ndarray]:
+        """Groups (sorted bit arrays, >= 2 bits each) of bits on one hyperplane (see
+        :meth:`_plane_data`); empty when no two faces coincide."""
+        return self._plane_data()[0]
+
+    def flip_set(self, bit: int) -> tuple:
+        """The bits that change together when a cell crosses `bit`'s hyperplane: its plane group,
+        or (bit,) alone."""
+        if not 0 <= bit < self.n_bits:
+            raise ValueError(f"bit={bit} out of range (0..{self.n_bits - 1})")
+        return self._plane_data()[1][bit]
+
+    def plane_distance(self, a, b) -> int:
+        """Hyperplanes separating two cells (patterns, keys or cells): the number of plane groups
+        (singletons included) whose bits differ; the Hamming distance when no faces coincide."""
+        pa, pb = (np.asarray(key_pattern(x) if isinstance(x, str) else getattr(x, "pattern", x), dtype=bool)
+                  for x in (a, b))
+        if pa.shape != pb.shape or pa.size != self.n_bits:
+            raise ValueError(f"patterns must have n_bits={self.n_bits} bits, got {pa.size} and {pb.size}")
+        return int(np.count_nonzero((pa ^ pb)[self._plane_data()[2]]))
+
+    def _plane_data(self):
+        """(groups, flip set of each bit, representative mask).  Bits whose hyperplanes are fixed
+        (first-layer neurons, eq. 19 with no earlier layer, and region faces) coincide when their
+        normalised rows (a, beta)/||a|| agree up to a sign sigma = +-1 within 2 tol over all of D:
+        max_D |(a_i - sigma a_j).z + beta_i - sigma beta_j| <= 2 tol, so no cell (Chebyshev radius >
+        tol) fits between them.  Groups are the connected components of coincident pairs.  Every
+        bit of a group is a function of the side of the common plane (sigma = -1: the complement),
+        so on non-empty cells the group's bits are all equal or all complementary, and crossing
+        the plane flips every one of them; one bit per group (the first) represents it.  Faces
+        constant on D (on a domain wall or outside D) and dead rows are left out.  Deeper-layer
+        neurons (pattern-dependent hyperplanes) stay singletons."""
+        if self._planes is not None:
+            return self._planes
+        n1 = self.network.layer_sizes[0] if len(self.network.layer_sizes) > 1 else self.n_neurons
+        S, s0 = self.bit_hyperplanes(np.zeros(self.n_bits, dtype=bool))
+        fixed = np.r_[np.arange(n1), np.arange(self.n_neurons, self.n_bits)].astype(np.int64)
+        nrm = np.linalg.norm(S[fixed], axis=1)
+        fixed = fixed[(nrm > 1e-12) & (self._bit_const[fixed] < 0)]
+        parent = list(range(self.n_bits))
+
+        def root(x):
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        if fixed.size > 1:
+            nr = np.linalg.norm(S[fixed], axis=1)
+            N, beta = S[fixed] / nr[:, None], s0[fixed] / nr
+            G = N @ N.T
+            mid, half = 0.5 * (self.upper + self.lower), 0.5 * (self.upper - self.lower)
+            for i, j in zip(*np.nonzero(np.triu(np.abs(G) > 1.0 - 1e-6, 1))):
+                sig = 1.0 if G[i, j] > 0 else -1.0
+                c, e = N[i] - sig * N[j], beta[i] - sig * beta[j]
+                if abs(c @ mid + e) + np.abs(c) @ half <= 2 * self.tol:
+                    parent[root(int(fixed[i]))] = root(int(fixed[j]))
+        comp: dict[int, list] = {}
+        for k in range(self.n_bits):
+            comp.setdefault(root(k), []).append(k)
+        groups = [np.array(g, dtype=np.int64) for g in comp.values() if len(g) > 1]
+        flip = [(k,) for k in range(self.n_bits)]
+        rep = np.ones(self.n_bits, dtype=bool)
+        for g in groups:
+            t = tuple(g.tolist())
+            for k in t:
+                flip[k] = t
+            rep[g[1:]] = False
+        self._planes = (groups, flip, rep)
+        return self._planes
 
     def bits_at(self, z) -> np.ndarray:
         """Pattern (neurons then region faces) of point(s) z."""
@@ -408,42 +488,65 @@ class CellComplex:
         self._cache[key] = cell
         return cell
 
-    def _flip(self, cell: Cell, bit: int) -> Cell | None:
-        """The cell of `cell`'s pattern with `bit` flipped (cached; built if new)."""
+    def _flip(self, cell: Cell, bits) -> Cell | None:
+        """The cell of `cell`'s pattern with `bits` (an int or a tuple, e.g. a :meth:`flip_set`)
+        flipped (cached; built if new)."""
+        if isinstance(bits, (int, np.integer)):
+            bits = (int(bits),)
         k = cell.key
-        key = k[:bit] + ("0" if k[bit] == "1" else "1") + k[bit + 1:]
+        if len(bits) == 1:
+            bit = bits[0]
+            key = k[:bit] + ("0" if k[bit] == "1" else "1") + k[bit + 1:]
+        else:
+            ch = list(k)
+            for bit in bits:
+                ch[bit] = "0" if ch[bit] == "1" else "1"
+            key = "".join(ch)
         if key in self._cache:
             self.stats["cache_hits"] += 1
             return self._cache[key]
         q = cell.pattern.copy()
-        q[bit] = not q[bit]
         sg = rowdata = None
+        if len(bits) == 1:
+            q[bit] = not q[bit]
+        else:
+            q[list(bits)] ^= True
         if cell._form is not None:
             t = self._table
             sg = cell._signs.copy()
-            r = t["row_of_bit_list"][bit]
-            if r >= 0:
-                sg[r] = -sg[r]
+            rbit = t["row_of_bit_list"]
+            rows = [rbit[bit] for bit in bits if rbit[bit] >= 0]
+            if rows:
+                for r in rows:
+                    sg[r] = -sg[r]
                 layout = cell._layout
                 infeasible = cell._full._infeasible        # constant bits are not flipped here
-                if not t["in_dup_list"][r]:
-                    # the same rows are kept and only row r changes sign (negation is exact:
-                    # these are the arrays _fixed_rows would give)
+                in_dup = t["in_dup_list"]
+                dup = [r for r in rows if in_dup[r]]
+                if not dup:
+                    # the same rows are kept and only the flipped rows change sign (negation is
+                    # exact: these are the arrays _fixed_rows would give)
                     Ac, bc = cell._form[0].copy(), cell._form[1].copy()
-                    pos = layout.pos[r]
-                    Ac[pos, :-1] = -Ac[pos, :-1]
-                    bc[pos] = -bc[pos]
+                    for r in rows:
+                        pos = layout.pos[r]
+                        Ac[pos, :-1] = -Ac[pos, :-1]
+                        bc[pos] = -bc[pos]
                     rowdata = (layout.polytope((Ac, bc), infeasible), layout, (Ac, bc))
                 else:
-                    # duplicate merging redone within row r's group of parallel rows only
-                    group = t["dup_groups"][r]
-                    memo = (id(layout), id(group), tuple(sg[group[0]].tolist()))  # group signs decide
-                    rows = self._kept_memo.get(memo)
-                    if rows is None:
-                        rows = self._kept_memo[memo] = _kept_rows(group, sg, layout.pos)
-                    layout = self._layout(rows)
-                    rows = layout.rows
-                    form = lp.chebyshev_form(t["N"][rows] * sg[rows, None], t["nb"][rows] * sg[rows],
+                    # duplicate merging redone within the flipped rows' groups of parallel rows only
+                    done = set()
+                    for r in dup:
+                        group = t["dup_groups"][r]
+                        if id(group) in done:
+                            continue
+                        done.add(id(group))
+                        memo = (id(layout), id(group), tuple(sg[group[0]].tolist()))  # group signs decide
+                        kept = self._kept_memo.get(memo)
+                        if kept is None:
+                            kept = self._kept_memo[memo] = _kept_rows(group, sg, layout.pos)
+                        layout = self._layout(kept)
+                    kept = layout.rows
+                    form = lp.chebyshev_form(t["N"][kept] * sg[kept, None], t["nb"][kept] * sg[kept],
                                              norms=layout.norms)
                     rowdata = (layout.polytope(form, infeasible), layout, form)
         return self._build(q, key, sg, rowdata)
@@ -478,7 +581,8 @@ class CellComplex:
 
     def neighbours(self, pattern) -> list[Cell]:
         """Def. 11: cells sharing an (n-1)-dimensional facet; one per essential bit facet, found by
-        flipping that bit (and, if that set is empty, by stepping across the facet)."""
+        flipping that bit's flip set (the bit, or every bit on its hyperplane where faces coincide)
+        and, if that set is empty, by stepping across the facet."""
         cell = pattern if isinstance(pattern, Cell) else self.cell(pattern)
         if cell is None:
             return []
@@ -497,7 +601,8 @@ class CellComplex:
         else:
             poly = cell.polytope
             A, bits = poly.A, cell.facet_bits
-            facets = [(row, self._flip(cell, int(bits[row])), cell.facet_points[row], cell.facet_radii[row])
+            facets = [(row, self._flip(cell, self.flip_set(int(bits[row]))), cell.facet_points[row],
+                       cell.facet_radii[row])
                       for row in np.flatnonzero(bits >= 0).tolist()]
         out, seen = [], set()
         for row, nb, point, radius in facets:
@@ -522,8 +627,9 @@ class CellComplex:
         (strongly) redundant rows; for the others a non-empty flipped cell (a candidate neighbour,
         needed anyway) proves the facet: it keeps every other row, so the hull of both cells'
         Chebyshev balls lies in the cell without row i and meets hyperplane i in a ball of radius
-        >= min(both radii) > tol.  Only a row with an empty flip (weakly redundant, or several
-        bits sharing the facet) costs the facet LP.  Domain walls give no neighbour: not tested."""
+        >= min(both radii) > tol.  A row flips its bit's flip set (all bits on a shared plane
+        together, see :meth:`_plane_data`).  Only a row with an empty flip (weakly redundant, or a
+        degenerate facet) costs the facet LP.  Domain walls give no neighbour: not tested."""
         t = self._table
         if cell._form is None:          # a cell from enumerate()/load(): attach its table rows
             sg = self._signs(cell.pattern, t)
@@ -536,8 +642,9 @@ class CellComplex:
             return []
         red = lp.redundant_rows(full.A, full.b)
         out = []
+        flip = self._plane_data()[1]
         for i in L.brows[~red[L.brows]].tolist():
-            nb = self._flip(cell, L.bit_of[i])
+            nb = self._flip(cell, flip[L.bit_of[i]])
             if nb is not None:
                 out.append((i, nb, None, None))
                 continue
@@ -677,7 +784,7 @@ class CellComplex:
                     actn = np.zeros((Vn.shape[0], n_c), dtype=bool)
                     actn[:, :d] = np.abs(Vn - self.upper) <= eps
                     actn[:, d: 2 * d] = np.abs(Vn - self.lower) <= eps
-                    if deep and layer >= 1:
+                    if S_node is not None:    # deep layers (and region bits after them): per-node rows
                         Sg, sg = S_node[0][nid, : k + 1], S_node[1][nid, : k + 1]
                         val = np.einsum("ijk,ik->ij", Sg, Vn) + sg
                         nr = np.linalg.norm(Sg, axis=2)
@@ -703,7 +810,7 @@ class CellComplex:
             nb[:, :k] = node_bits[cl[:, 0]]
             nb[:, k] = cl[:, 1].astype(bool)
             node_bits = nb
-            if S_node is not None and deep and layer >= 1:
+            if S_node is not None:
                 S_node = (S_node[0][cl[:, 0]], S_node[1][cl[:, 0]])
             if bar is not None:
                 bar.update(1)

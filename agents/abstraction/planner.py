@@ -17,6 +17,11 @@ with 1 <= |S_m xor S_n| <= N_max, weighted by the caller's transition cost d(S_m
   through non-barrier cells, so a multi-bit move is offered only when a chain of adjacent free
   cells realises it; ``"flips"`` cannot tell and may cut across a barrier's corner.
 
+Coincident faces: when faces of several regions (or a face and a first-layer neuron) lie on one
+hyperplane, crossing it flips all their bits at once (``complex.plane_groups``); such a group counts
+as one flip everywhere here ("flipped bits" below means flipped hyperplanes, :func:`move_distance`),
+so the crossing is a facet move for N_max = 1. Without coincident faces nothing changes.
+
 ``targets`` and ``barrier`` are either predicates ``cell -> bool`` or collections of cell keys.
 ``start`` is a Cell, a pattern (bool array) or a key string.
 """
@@ -92,6 +97,39 @@ def as_predicate(spec: Any, what: str) -> Callable[[Any], bool]:
     return lambda cell: cell.key in keys
 
 
+def _flip_units(complex_: Any, n_bits: int) -> list[tuple]:
+    """The units a move flips: with coincident faces (the complex's ``plane_groups``, bits on one
+    hyperplane that change together) a unit is a whole group, else one bit; in order of their
+    first bit."""
+    groups = getattr(complex_, "plane_groups", None) or []
+    unit_of = [(k,) for k in range(n_bits)]
+    for g in groups:
+        t = tuple(int(k) for k in g)
+        for k in t:
+            unit_of[k] = t
+    return [u for k, u in enumerate(unit_of) if u[0] == k]
+
+
+def _unit_mask(complex_: Any, n_bits: int) -> int | None:
+    """Int mask (key-integer bit positions) of the first bit of each unit, so that |S_m xor S_n|
+    in hyperplanes is popcount(xor & mask); None when every unit is one bit."""
+    groups = getattr(complex_, "plane_groups", None) or []
+    if not groups:
+        return None
+    mask = (1 << n_bits) - 1
+    for g in groups:
+        for k in g[1:]:
+            mask &= ~(1 << (n_bits - 1 - int(k)))
+    return mask
+
+
+def move_distance(complex_: Any, a: Any, b: Any) -> int:
+    """Hyperplanes crossed between two cells: |S_a xor S_b| with each group of coincident faces
+    counted once (``complex.plane_distance``); the Hamming distance on complexes without it."""
+    dist = getattr(complex_, "plane_distance", None)
+    return int(dist(_pattern(a), _pattern(b))) if dist is not None else hamming(a, b)
+
+
 def _lps(complex_: Any) -> int:
     stats = getattr(complex_, "stats", None)
     return int(stats.get("lps", 0)) if isinstance(stats, dict) else 0
@@ -109,22 +147,30 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
     adjacent admissible cells realises it (pass "not a barrier" to forbid cutting an obstacle's
     corner; ``"flips"`` mode, as Alg. 1, cannot tell and may jump across barrier cells).
     ``memo``: a dict the caller keeps for one search, caching ``complex.neighbours`` per key.
+
+    Coincident faces (``complex.plane_groups``: bits of several regions or neurons on one
+    hyperplane, which a crossing flips together) count as ONE flip: ``"flips"`` flips whole groups
+    and ``"facets"`` measures |S_m xor S_n| in hyperplanes (:func:`move_distance`); without such
+    groups both are exactly the bitwise rules.
     """
     if not isinstance(n_max, (int, np.integer)) or n_max < 1:
         raise ValueError(f"n_max must be an int >= 1, got {n_max!r}")
     if mode not in CANDIDATE_MODES:
         raise ValueError(f"candidate mode must be one of {CANDIDATE_MODES}, got {mode!r}")
     base = np.asarray(cell.pattern, dtype=bool)
-    n_max = min(int(n_max), base.size)
     if mode == "flips":
+        units = _flip_units(complex_, base.size)
+        n_max = min(int(n_max), len(units))
         for i in range(1, n_max + 1):
-            for combo in itertools.combinations(range(base.size), i):
+            for combo in itertools.combinations(units, i):
                 pat = base.copy()
-                pat[list(combo)] ^= True
+                pat[[k for u in combo for k in u]] ^= True
                 other = complex_.cell(pat)
                 if other is not None:
                     yield other
         return
+    mask = _unit_mask(complex_, base.size)
+    n_max = min(int(n_max), base.size)
     seen = {cell.key}
     frontier = [cell]
     base_bits = int(cell.key, 2)      # |S_m xor S_n| = popcount of the xor of the keys (bit strings)
@@ -140,7 +186,8 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
                 if nb.key in seen:
                     continue
                 # monotone: one more differing bit than its predecessor
-                if (int(nb.key, 2) ^ base_bits).bit_count() == level:
+                x = int(nb.key, 2) ^ base_bits
+                if (x if mask is None else x & mask).bit_count() == level:
                     seen.add(nb.key)
                     nxt.append(nb)
         nxt.sort(key=lambda c: c.key)
