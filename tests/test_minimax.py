@@ -145,3 +145,13 @@ def test_bad_input_raises_value_error(bad):
     kw.update(bad)
     with pytest.raises(ValueError):
         solve_gare(**kw)
+
+
+def test_robust_gain_of_an_unstabilisable_cell_is_zero_and_says_why():
+    # the first state is unstable and no input reaches it: no DARE has a stabilising solution
+    A = np.diag([1.5, 0.9])
+    B = np.array([[0.0], [1.0]])
+    g = robust_gain(A, B, np.eye(2), np.eye(1), alpha=0.9)
+    assert g.source == "zero" and "failed" in g.reason
+    np.testing.assert_array_equal(g.K, np.zeros((1, 2)))
+    assert g.rho == pytest.approx(1.5)

@@ -238,8 +238,8 @@ class AbstractionAgent:
                 mask |= (bits >= 0) & (bits < n_neurons)
             for group in obstacle_groups:
                 outside = group[pattern[group]]
-                if outside.size == 1:
-                    mask |= bits == outside[0]
+                if outside.size == 1:   # the face's row may carry another bit of its plane group
+                    mask |= np.isin(bits, self.complex.flip_set(int(outside[0])))
             return mask
 
         self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,

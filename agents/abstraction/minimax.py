@@ -71,7 +71,7 @@ class RobustGain:
 
     K: np.ndarray
     P: np.ndarray
-    source: str                # "minimax" | "lqr"
+    source: str                # "minimax" | "lqr" | "zero"
     gamma: float | None
     alpha: float
     rho: float                 # spectral radius of A - B K
@@ -331,13 +331,19 @@ def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> Ro
     so (50) needs gamma^2 > alpha lambda_max(P)), and grow it by ``factor`` until a saddle point
     exists (so gamma <= factor x min feasible gamma x factor).  Uses the minimax gain (direct GARE)
     if it gives rho(A - B K_e) < 1; otherwise falls back to the undiscounted LQR gain (alpha = 1)
-    and says why in ``reason``.
+    and says why in ``reason``. When even the LQR's DARE has no stabilising solution (a cell
+    whose (A, B) is not stabilisable, e.g. a car at zero speed cannot steer its heading), the gain
+    is K = 0 (source "zero", P = Q): the tube then grows with A itself, which the tightening
+    accounts for, and the controller never sees an exception.
     """
     A, B, Q, R = _check_system(A, B, Q, R, gamma, alpha)
     reason = ""
     tries = [gamma] if gamma is not None else None
     if tries is None:
-        _, P_lqr = _discounted_lqr(A, B, Q, R, alpha)
+        try:
+            _, P_lqr = _discounted_lqr(A, B, Q, R, alpha)
+        except np.linalg.LinAlgError as exc:
+            return _zero_gain(A, B, Q, alpha, f"discounted LQR failed: {exc}")
         g_lb = np.sqrt(alpha * max(np.linalg.eigvalsh(P_lqr).max(), 1e-12))
         tries = [g_lb * factor ** (k + 1) for k in range(max_tries)]
     for g in tries:
@@ -353,5 +359,13 @@ def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> Ro
             return RobustGain(sol.K_e, sol.P, "minimax", g, alpha, sol.rho_closed_loop)
         reason = f"minimax gain at gamma={g:.4g} gives rho(A-BK_e)={sol.rho_closed_loop:.4g} >= 1"
         break
-    K, P = _discounted_lqr(A, B, Q, R, 1.0)
+    try:
+        K, P = _discounted_lqr(A, B, Q, R, 1.0)
+    except np.linalg.LinAlgError as exc:
+        return _zero_gain(A, B, Q, alpha, f"{reason}; LQR failed: {exc}" if reason else f"LQR failed: {exc}")
     return RobustGain(K, P, "lqr", None, 1.0, _rho(A - B @ K), reason)
+
+
+def _zero_gain(A, B, Q, alpha, reason) -> RobustGain:
+    """The last resort of :func:`robust_gain`: no error feedback (K = 0)."""
+    return RobustGain(np.zeros((B.shape[1], A.shape[0])), Q.copy(), "zero", None, alpha, _rho(A), reason)
