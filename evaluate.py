@@ -44,12 +44,13 @@ DEFAULT_JOBS = max(1, os.cpu_count() or 1)
 
 
 def parse_args(argv=None):
-    from agents.suite import BENCHMARKS
+    from agents.suite import BENCHMARKS, PAPER_BENCHMARKS
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--benchmark", default="all",
-                   help=f"comma-separated benchmarks among {sorted(BENCHMARKS)}, or 'all' (default)")
+                   help=f"comma-separated benchmarks among {sorted(BENCHMARKS)}, or 'all' (default: "
+                        f"the paper's {', '.join(PAPER_BENCHMARKS)})")
     p.add_argument("--preset", default="default", choices=PRESETS,
                    help="agent sizes/training: 'quick' smoke test, 'default' measured-better "
                         "settings, 'paper' the paper's sizes and training, 'full' default for the "
@@ -75,7 +76,7 @@ def parse_args(argv=None):
     bad = [b for b in names if b not in BENCHMARKS]
     if bad or not names:
         p.error(f"unknown benchmark {bad or args.benchmark!r}; choose from {sorted(BENCHMARKS)} or 'all'")
-    args.benchmarks = ["pendulum", "vehicle", "leg"] if args.benchmark == "all" else names
+    args.benchmarks = list(PAPER_BENCHMARKS) if args.benchmark == "all" else names
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
     args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
     agents = list(AGENTS) if args.agent == "all" else [a.strip() for a in args.agent.split(",") if a.strip()]

@@ -51,7 +51,18 @@ BENCHMARKS = {
     "leg": Benchmark(
         "leg", "na_envs/Leg-v0", {}, "reach_and_hold", PAPER_TABLE_2,
         "MuJoCo double-pendulum leg, end-effector to a target box"),
+    # third-party simulators (issue 8), opt-in: not in evaluate.py's "all"
+    "parking": Benchmark(
+        "parking", "na_envs/Parking-v0", {}, "reach", {},
+        "highway-env parking: kinematic bicycle into a spot between two parked cars"),
+    "swingup": Benchmark(
+        "swingup", "na_envs/Swingup-v0",
+        {"initial_box": ((-0.1, -0.1), (0.1, 0.1))}, "reach_and_hold", {},
+        "dm_control pendulum swing-up (torque 20 % of gravity's): reach upright and hold"),
 }
+
+#: evaluate.py's "all": the paper's benchmarks (the others are opt-in by name)
+PAPER_BENCHMARKS = ("pendulum", "vehicle", "leg")
 
 
 def get_benchmark(name: str) -> Benchmark:

@@ -114,6 +114,30 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
                              train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
+    # highway-env parking (issue 8): the best setting measured, 13/24 episodes (README, "Parking").
+    # 12 neurons: with 25 the A* plan ran out of its budget (58k cells); speed weighted low.
+    "parking": {
+        "default": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
+                               q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
+                               train_options={"epochs": 400, "batch_size": 64},
+                               reinit="always", tighten="safety"),
+        "quick": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
+                             q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
+                             train_options={"epochs": 200, "batch_size": 64},
+                             reinit="always", tighten="safety"),
+    },
+    # dm_control swing-up (issue 8): the best configuration-only setting measured (0/11 seeds swing
+    # up: the target-tracking tube-MPC pushes against gravity and never pumps; README, "Swing-up").
+    # 64 neurons: the 16 of the pendulum preset leave a one-step error of 0.066 rad/s, close to
+    # the 0.08 rad/s the torque can change per step, and every QP is infeasible.
+    "swingup": {
+        "default": AgentConfig(samples=4000, hidden=(64,), target="acceleration", tracking="target",
+                               horizon=20, q_weights=(1.0, 0.01), reinit="always", tighten="safety",
+                               train_options={"epochs": 10000, "lr": 3e-3}, **_PENDULUM_GAIN),
+        "quick": AgentConfig(samples=2000, hidden=(32,), target="acceleration", tracking="target",
+                             horizon=15, q_weights=(1.0, 0.01), reinit="always", tighten="safety",
+                             train_options={"epochs": 2000, "lr": 3e-3}, **_PENDULUM_GAIN),
+    },
 }
 
 
