@@ -23,6 +23,7 @@ spent building cells and their neighbours) and the gap to the exact optimum of t
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -89,6 +90,8 @@ def run(name, fn, make_complex, task, n_max, joint=False, **kw):
     heuristic = BoxDistanceHeuristic(cost.cost, *box) if (kw.pop("guided", False) and box) else None
     if heuristic is not None:
         kw["heuristic"] = heuristic
+    if not kw.pop("build_barriers", False):   # as the agent plans: barrier cells decided by key
+        kw["barrier_key"] = labels.barrier_key()
     t0, p0, c0 = time.perf_counter(), time.process_time(), cx.stats.get("seconds", 0.0)
     plan = fn(cx, labels.initial, labels.is_target, labels.is_barrier, cost, n_max=n_max, **kw)
     wall, cpu = time.perf_counter() - t0, time.process_time() - p0
@@ -111,6 +114,8 @@ def main(argv=None) -> int:
     ap.add_argument("--flips2", action="store_true",
                     help="also run the exact planner with n_max=2 over all flips (slow: an LP per pattern)")
     ap.add_argument("--quick", action="store_true", help="skip the uninformed Dijkstra runs")
+    ap.add_argument("--build-barriers", action="store_true",
+                    help="build barrier cells too (no barrier_key): the planners before that saving")
     args = ap.parse_args(argv)
 
     import gymnasium
@@ -137,23 +142,24 @@ def main(argv=None) -> int:
     cx0 = make_complex()
 
     runs = []
+    go = functools.partial(run, build_barriers=args.build_barriers)
     for n_max in (1, 2):
-        runs.append(run("bco", bco_plan, make_complex, task, n_max, max_steps=args.max_steps))
-        runs.append(run("bco+heuristic", bco_plan, make_complex, task, n_max, max_steps=args.max_steps,
+        runs.append(go("bco", bco_plan, make_complex, task, n_max, max_steps=args.max_steps))
+        runs.append(go("bco+heuristic", bco_plan, make_complex, task, n_max, max_steps=args.max_steps,
                         guided=True))
         if n_max == 1:
             if not args.quick:
-                runs.append(run("dijkstra", shortest_path, make_complex, task, 1))
-            runs.append(run("astar", shortest_path, make_complex, task, 1, guided=True))
-            runs.append(run("astar", shortest_path, make_complex, task, 1, guided=True, joint=True))
+                runs.append(go("dijkstra", shortest_path, make_complex, task, 1))
+            runs.append(go("astar", shortest_path, make_complex, task, 1, guided=True))
+            runs.append(go("astar", shortest_path, make_complex, task, 1, guided=True, joint=True))
         else:
-            runs.append(run("astar[facets]", shortest_path, make_complex, task, 2, guided=True,
+            runs.append(go("astar[facets]", shortest_path, make_complex, task, 2, guided=True,
                             candidates="facets"))
             if not args.quick:
-                runs.append(run("dijkstra[facets]", shortest_path, make_complex, task, 2,
+                runs.append(go("dijkstra[facets]", shortest_path, make_complex, task, 2,
                                 candidates="facets"))
             if args.flips2:
-                runs.append(run("astar[flips]", shortest_path, make_complex, task, 2, guided=True,
+                runs.append(go("astar[flips]", shortest_path, make_complex, task, 2, guided=True,
                                 candidates="flips"))
     for n_max in (1, 2):
         exact = [r for r in runs if r["n_max"] == n_max and r["cost"] == "state"

@@ -350,3 +350,48 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
     if bco.reached:
         assert bco.total_cost >= opt - 1e-9
         assert all(1 <= move_distance(cx, a, b) <= n_max for a, b in zip(bco.keys, bco.keys[1:]))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_barrier_key_gives_the_same_plans_and_builds_fewer_cells(seed):
+    """labels.barrier_key() decides "barrier" from the pattern key exactly as is_barrier does on
+    the cell; passed to the planners it only saves building barrier cells: same plans, fewer cells."""
+    from agents.abstraction.labels import label_cells
+    rng = np.random.default_rng(seed)
+    target = _box(0.5, 0.9, -0.3, 0.3)
+    obstacles = [_box(-0.3, 0.2, -0.7, 0.6), _box(-0.9, -0.5, 0.4, 0.9)]
+    W, b = rng.normal(size=(6, 3)), rng.uniform(-0.5, 0.5, 6)
+
+    def setup():
+        cx = make_complex(W, b, -np.ones(3), np.ones(3), n_state=2, regions=[target, *obstacles])
+        return cx, label_cells(cx, initial_state=[-0.8, 0.0], target=target, obstacles=obstacles)
+
+    cx, labels = setup()
+    is_barrier_key = labels.barrier_key()
+    cells = cx.enumerate()
+    assert any(labels.is_barrier(c) for c in cells)
+    assert all(is_barrier_key(c.key) == labels.is_barrier(c) for c in cells)
+    for n_max, run in [(1, "exact"), (2, "exact"), (1, "bco")]:
+        plans, built = [], []
+        for key_rule in (None, "key"):
+            cx, labels = setup()
+            kw = {} if key_rule is None else {"barrier_key": labels.barrier_key()}
+            if run == "exact":
+                plan = shortest_path(cx, labels.initial, labels.is_target, labels.is_barrier,
+                                     GeometricCost(2), n_max=n_max, **kw)
+            else:
+                plan = bco_plan(cx, labels.initial, labels.is_target, labels.is_barrier,
+                                GeometricCost(2), n_max=n_max, max_steps=100, **kw)
+            plans.append((plan.keys, plan.total_cost, plan.status))
+            built.append(len(cx.cells()))
+        assert plans[0] == plans[1]
+        assert built[1] < built[0]
+
+
+def test_barrier_key_is_none_without_refined_obstacles():
+    from agents.abstraction.labels import label_cells
+    cx = grid_complex([1, 2, 3], [1, 2, 3], 4, 4)       # unrefined: barriers by the "meets" rule
+    labels = label_cells(cx, initial_state=[0.5, 0.5], target=_box(3.2, 3.8, 3.2, 3.8),
+                         obstacles=[_box(1.2, 2.8, 1.2, 2.8)])
+    assert labels.barrier_key() is None
+    assert labels.is_barrier(grid_cell(cx, 1, 1))

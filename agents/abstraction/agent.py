@@ -127,7 +127,7 @@ class AbstractionAgent:
         if cfg.planner == "bco":
             self.bco = bco_plan(self.complex, self.labels.initial, self.labels.is_target,
                                 self.labels.is_barrier, self.cost, n_max=cfg.n_max,
-                                max_steps=cfg.max_expansions)
+                                max_steps=cfg.max_expansions, barrier_key=self.labels.barrier_key())
         timing["plan_s"] = time.perf_counter() - t
         self._set_route(self.active_plan)
         t = time.perf_counter()
@@ -282,7 +282,7 @@ class AbstractionAgent:
         cfg = self.config
         return shortest_path(self.complex, start, self.labels.is_target, self.labels.is_barrier,
                              self.cost, n_max=cfg.n_max, heuristic=self.heuristic,
-                             max_expansions=cfg.max_expansions)
+                             max_expansions=cfg.max_expansions, barrier_key=self.labels.barrier_key())
 
     @property
     def active_plan(self) -> Plan:

@@ -26,7 +26,7 @@ an obstacle (``TargetInObstacleError``), the initial state inside an obstacle or
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -145,6 +145,23 @@ class CellLabels:
 
     def is_barrier(self, cell: Any) -> bool:
         return self.barrier_reason(cell) is not None
+
+    def barrier_key(self) -> Callable[[str], bool] | None:
+        """``is_barrier`` as a predicate on pattern keys, where the key alone decides it (every
+        obstacle refined into the complex: a cell is a barrier iff all its bits of some obstacle
+        say "inside"); else None. The planners use it to skip building barrier cells."""
+        if not self.obstacles or any(i is None for i in self.obstacle_index):
+            return None
+        spans = []
+        for i in self.obstacle_index:
+            bits = self.complex.region_bits[i]
+            if bits.size == 0:       # an obstacle with no face inside D covers D: all barrier
+                return lambda key: True
+            spans.append((int(bits[0]), int(bits[-1]) + 1))    # a region's bits are contiguous
+
+        def is_barrier_key(key: str) -> bool:
+            return any("1" not in key[a:b] for a, b in spans)
+        return is_barrier_key
 
     def is_target(self, cell: Any) -> bool:
         if cell.key not in self._target:

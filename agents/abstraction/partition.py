@@ -40,6 +40,7 @@ import json
 import time
 from collections import deque
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -51,6 +52,17 @@ from .polytope import ZERO_ROW, HPolytope, normalise_rows
 def pattern_key(pattern) -> str:
     """Bit string of a pattern, as in the paper ("0100111001")."""
     return (np.asarray(pattern, dtype=bool).view(np.uint8) + 48).tobytes().decode("ascii")
+
+
+def flipped_key(key: str, bits) -> str:
+    """``key`` with the characters at ``bits`` (a tuple of indices) flipped."""
+    if len(bits) == 1:
+        b = bits[0]
+        return key[:b] + ("0" if key[b] == "1" else "1") + key[b + 1:]
+    ch = list(key)
+    for b in bits:
+        ch[b] = "0" if ch[b] == "1" else "1"
+    return "".join(ch)
 
 
 def key_pattern(key: str) -> np.ndarray:
@@ -493,15 +505,8 @@ class CellComplex:
         flipped (cached; built if new)."""
         if isinstance(bits, (int, np.integer)):
             bits = (int(bits),)
-        k = cell.key
-        if len(bits) == 1:
-            bit = bits[0]
-            key = k[:bit] + ("0" if k[bit] == "1" else "1") + k[bit + 1:]
-        else:
-            ch = list(k)
-            for bit in bits:
-                ch[bit] = "0" if ch[bit] == "1" else "1"
-            key = "".join(ch)
+        key = flipped_key(cell.key, bits)
+        bit = bits[0]
         if key in self._cache:
             self.stats["cache_hits"] += 1
             return self._cache[key]
@@ -579,24 +584,30 @@ class CellComplex:
     def cell_of(self, x, u) -> Cell:
         return self.cell_at(np.r_[np.asarray(x, float).reshape(-1), np.asarray(u, float).reshape(-1)])
 
-    def neighbours(self, pattern) -> list[Cell]:
+    def neighbours(self, pattern, skip_key: Callable[[str], bool] | None = None) -> list[Cell]:
         """Def. 11: cells sharing an (n-1)-dimensional facet; one per essential bit facet, found by
         flipping that bit's flip set (the bit, or every bit on its hyperplane where faces coincide)
-        and, if that set is empty, by stepping across the facet."""
+        and, if that set is empty, by stepping across the facet.
+
+        ``skip_key``: a predicate on pattern keys; neighbours it accepts are left out. On the
+        one-hidden-layer path they are not even built: every hyperplane is fixed and coincident
+        ones are grouped, so a real facet's neighbour is exactly the flip of its plane group and
+        its key is known before any LP. The planners pass "is a barrier" where the labels decide
+        it from the key (:meth:`CellLabels.barrier_key`), which saves those cells' LPs."""
         cell = pattern if isinstance(pattern, Cell) else self.cell(pattern)
         if cell is None:
             return []
         t0, l0 = time.perf_counter(), lp.COUNTER["lps"]
         lps0, sec0 = self.stats["lps"], self.stats["seconds"]      # nested cell() calls are included once
         try:
-            return self._neighbours(cell)
+            return self._neighbours(cell, skip_key)
         finally:
             self.stats["lps"] = lps0 + lp.COUNTER["lps"] - l0
             self.stats["seconds"] = sec0 + time.perf_counter() - t0
 
-    def _neighbours(self, cell: Cell) -> list[Cell]:
+    def _neighbours(self, cell: Cell, skip_key=None) -> list[Cell]:
         if self._row_table() is not None:
-            facets = self._bit_facets(cell)
+            facets = self._bit_facets(cell, skip_key)
             A = cell._full.A
         else:
             poly = cell.polytope
@@ -612,12 +623,14 @@ class CellComplex:
                 if not self.in_domain(z):
                     continue
                 nb = self.cell(self.bits_at(z))
+            if nb is not None and skip_key is not None and skip_key(nb.key):
+                continue
             if nb is not None and nb.key not in seen and nb.key != cell.key:
                 seen.add(nb.key)
                 out.append(nb)
         return out
 
-    def _bit_facets(self, cell: Cell) -> list:
+    def _bit_facets(self, cell: Cell, skip_key=None) -> list:
         """Essential bit rows of `cell` for fixed hyperplanes, in row order: (row of the full
         polytope, flipped cell, facet point, facet radius); the point/radius (a relative-interior
         point of the facet, its in-hyperplane Chebyshev radius) only where the flipped cell is
@@ -644,6 +657,8 @@ class CellComplex:
         out = []
         flip = self._plane_data()[1]
         for i in L.brows[~red[L.brows]].tolist():
+            if skip_key is not None and skip_key(flipped_key(cell.key, flip[L.bit_of[i]])):
+                continue
             nb = self._flip(cell, flip[L.bit_of[i]])
             if nb is not None:
                 out.append((i, nb, None, None))

@@ -36,6 +36,8 @@ from typing import Any, Callable, Collection, Iterable, Iterator
 
 import numpy as np
 
+from .partition import pattern_key
+
 STATUS_REACHED = "reached"
 STATUS_UNREACHABLE = "unreachable"
 STATUS_BUDGET = "budget exhausted"
@@ -138,7 +140,8 @@ def _lps(complex_: Any) -> int:
 # --------------------------------------------------------------------------- candidates
 def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips",
                     through: Callable[[Any], bool] | None = None,
-                    memo: dict | None = None) -> Iterator[Any]:
+                    memo: dict | None = None,
+                    skip_key: Callable[[str], bool] | None = None) -> Iterator[Any]:
     """Non-empty cells S_n with 1 <= |S_m xor S_n| <= n_max from ``cell`` = S_m (see module doc).
 
     Yielded in order of the number of flipped bits, each cell once. Barrier filtering is left to
@@ -147,6 +150,8 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
     adjacent admissible cells realises it (pass "not a barrier" to forbid cutting an obstacle's
     corner; ``"flips"`` mode, as Alg. 1, cannot tell and may jump across barrier cells).
     ``memo``: a dict the caller keeps for one search, caching ``complex.neighbours`` per key.
+    ``skip_key``: a predicate on pattern keys (e.g. "is a barrier", decided from the key); cells
+    it accepts are not yielded and, where possible, not built (``complex.neighbours(skip_key=)``).
 
     Coincident faces (``complex.plane_groups``: bits of several regions or neurons on one
     hyperplane, which a crossing flips together) count as ONE flip: ``"flips"`` flips whole groups
@@ -165,6 +170,8 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
             for combo in itertools.combinations(units, i):
                 pat = base.copy()
                 pat[[k for u in combo for k in u]] ^= True
+                if skip_key is not None and skip_key(pattern_key(pat)):
+                    continue
                 other = complex_.cell(pat)
                 if other is not None:
                     yield other
@@ -179,7 +186,7 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
         for c in frontier:
             nbs = None if memo is None else memo.get(c.key)
             if nbs is None:
-                nbs = complex_.neighbours(c)
+                nbs = complex_.neighbours(c) if skip_key is None else complex_.neighbours(c, skip_key=skip_key)
                 if memo is not None:
                     memo[c.key] = nbs
             for nb in nbs:
@@ -314,6 +321,7 @@ def bco_plan(
     *,
     heuristic: Callable[[Any], float] | None = None,
     candidates: str = "flips",
+    barrier_key: Callable[[str], bool] | None = None,
 ) -> Plan:
     """Binary combinatorial optimisation, Algorithm 1: greedy cheapest transition until a target.
 
@@ -325,7 +333,9 @@ def bco_plan(
     "budget exhausted"; the partial walk is returned in ``keys``.
 
     ``heuristic`` (not in the paper, off by default): move by Q_c + heuristic(S_n) instead — with a
-    geometric cost the plain greedy rule ignores where the target is.
+    geometric cost the plain greedy rule ignores where the target is. ``barrier_key``: optional,
+    the barrier predicate on pattern keys (:meth:`CellLabels.barrier_key`); it must agree with
+    ``barrier`` and only saves building barrier cells.
     """
     if cost is None:
         raise ValueError("bco_plan needs a transition cost cost(from_cell, to_cell)")
@@ -357,7 +367,7 @@ def bco_plan(
         expanded += 1
         best, best_q, best_c = None, math.inf, math.inf
         n_seen = n_visited = n_barrier = n_inf = 0
-        for nb in candidate_cells(complex_, current, n_max, candidates, free, memo):
+        for nb in candidate_cells(complex_, current, n_max, candidates, free, memo, barrier_key):
             n_seen += 1
             if nb.key in visited:
                 n_visited += 1
@@ -402,6 +412,7 @@ def shortest_path(
     *,
     max_expansions: int | None = None,
     candidates: str = "auto",
+    barrier_key: Callable[[str], bool] | None = None,
 ) -> Plan:
     """Dijkstra (A* with ``heuristic``) over the lazily built cell graph: the optimum of Def. 15.
 
@@ -411,6 +422,7 @@ def shortest_path(
     the cost-to-go) for the result to be optimal; consistent to expand each cell once. A target is
     recognised when it is popped, so the returned cost is the minimum. Statuses: "reached",
     "unreachable" (every reachable cell explored), "budget exhausted" (``max_expansions`` hit).
+    ``barrier_key``: as in :func:`bco_plan` (saves building barrier cells; same plan).
     """
     if cost is None:
         raise ValueError("shortest_path needs a transition cost cost(from_cell, to_cell)")
@@ -460,7 +472,7 @@ def shortest_path(
                                    f"no target within max_expansions={max_expansions}",
                                    expanded=expanded, method=method, n_max=n_max, cells=[start_cell]))
         expanded += 1
-        for nb in candidate_cells(complex_, cell, n_max, mode, free, memo):
+        for nb in candidate_cells(complex_, cell, n_max, mode, free, memo, barrier_key):
             if nb.key in closed or is_barrier(nb):
                 continue
             c = meter(cell, nb)
