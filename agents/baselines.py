@@ -448,7 +448,8 @@ def train_baseline(benchmark_name_or_env_id: str, algo: str, budget_or_config="d
         zip_path, json_path = cache_paths(cache_dir, bench.name, config)
         if zip_path.exists() and json_path.exists():
             meta = json.loads(json_path.read_text())
-            if meta.get("hash") == config.hash and meta.get("config") == config.to_dict():
+            # compare as JSON: the sidecar holds lists where the config has tuples (env kwargs)
+            if meta.get("hash") == config.hash and meta.get("config") == json.loads(config.to_json()):
                 model = cls.load(str(zip_path), device="cpu")
                 info = dict(meta["info"], cached=True, path=str(zip_path))
                 return model, info

@@ -90,6 +90,16 @@ def test_cached_model_is_reused_and_changed_config_retrains(tmp_path):
     assert B.cache_paths(tmp_path, "pendulum", changed)[0].exists()
 
 
+def test_cache_hit_with_tuple_env_kwargs(tmp_path):
+    """The vehicle's env kwargs hold tuples, which the JSON sidecar stores as lists: still a hit."""
+    cfg = tiny_config("vehicle", "ppo", steps=64, curve_every=64)
+    assert isinstance(cfg.env_kwargs["initial_box"], tuple)
+    calls = B.TRAINING_CALLS["count"]
+    B.train_baseline("vehicle", "ppo", cfg, 0, tmp_path)
+    _, info = B.train_baseline("vehicle", "ppo", cfg, 0, tmp_path)
+    assert info["cached"] and B.TRAINING_CALLS["count"] == calls + 1
+
+
 def test_same_seed_same_policy_and_other_seed_differs():
     obs = np.array([0.3, 0.5])
     acts = []
