@@ -54,14 +54,20 @@ def test_tube_containment_and_no_violation(affine, disturbance, tube):
     assert np.linalg.norm(x - x_ref) < 0.1
 
 
-def test_leaves_cell_into_next_by_terminal_design():
+def two_cells(horizon):
+    """A double integrator on two cells x1 <= 0 ("a") and x1 >= 0 ("b"), its gain, W and MPC."""
     A, B, c = double_integrator()
     H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
     m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
     K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
     eps = np.array([0.002, 0.002])
-    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=20, x_low=[-1, -1], x_high=[1, 1],
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=horizon, x_low=[-1, -1], x_high=[1, 1],
                   u_low=[-1], u_high=[1], w_bound=eps, gain=K)
+    return (A, B, c), m1, m2, K, eps, mpc
+
+
+def test_leaves_cell_into_next_by_terminal_design():
+    (A, B, c), m1, m2, K, eps, mpc = two_cells(horizon=20)
     for seed in range(10):
         rng = np.random.default_rng(seed)
         ctrl = HybridController(mpc)
@@ -89,13 +95,7 @@ def test_shifted_horizon_search_matches_full_search():
     of ``solve_transition(min_exact=...)``); the horizon and plan must equal a full search from the
     same nominal, error set and horizon hint, with one QP per step once the transition is under
     way."""
-    A, B, c = double_integrator()
-    H1, h1 = box([-1, -1, -1], [0, 1, 1]); H2, h2 = box([0, -1, -1], [1, 1, 1])
-    m1, m2 = Mode(A, B, c, H1, h1, "a"), Mode(A, B, c, H2, h2, "b")
-    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
-    eps = np.array([0.002, 0.002])
-    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=25, x_low=[-1, -1], x_high=[1, 1],
-                  u_low=[-1], u_high=[1], w_bound=eps, gain=K)
+    (A, B, c), m1, m2, K, eps, mpc = two_cells(horizon=25)
     term = terminal_from_mode(m2)
     single = 0
     for seed in range(5):
