@@ -84,6 +84,14 @@ def parse_args(argv=None):
     if bad_agents or not agents:
         p.error(f"unknown agent {bad_agents or args.agent!r}; choose from {list(AGENTS)} or 'all'")
     args.agents = agents
+    if "abstraction" in agents:
+        from agents.abstraction.config import PRESETS as AGENT_PRESETS
+
+        agent_preset = "default" if args.preset == "full" else args.preset
+        missing = [b for b in args.benchmarks if agent_preset not in AGENT_PRESETS.get(b, {})]
+        if missing:
+            p.error(f"no {agent_preset!r} agent preset for {missing} (the paper gives none for them); "
+                    f"their presets: {', '.join(sorted(AGENT_PRESETS.get(missing[0], {})))}")
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
     if args.episodes < 1:

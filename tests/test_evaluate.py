@@ -14,6 +14,7 @@ import evaluate
     (["--episodes", "0"], "--episodes must be >= 1"),
     (["--jobs", "0"], "--jobs must be >= 1"),
     (["--agent", "dqn"], "unknown agent"),
+    (["--benchmark", "swingup", "--preset", "paper"], "no 'paper' agent preset for ['swingup']"),
 ])
 def test_bad_configuration_fails_fast(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
