@@ -40,16 +40,21 @@ def test_env_checkers_pass(env_id):
     env.close()
 
 
-def test_make_with_module_prefix_in_a_fresh_process_imports_no_agents_nor_mujoco():
+def assert_prints_ok_in_a_fresh_process(code: str) -> None:
+    """Run ``code`` in a new interpreter (a clean sys.modules); it must print "ok"."""
     import subprocess
     import sys
 
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_make_with_module_prefix_in_a_fresh_process_imports_no_agents_nor_mujoco():
     code = ("import sys, gymnasium; env = gymnasium.make('na_envs:na_envs/Vehicle-v0'); env.reset(seed=0); "
             "assert 'mujoco' not in sys.modules, 'mujoco imported'; "
             "assert 'highway_env' not in sys.modules and 'dm_control' not in sys.modules, 'simulator imported'; "
             "assert not [m for m in sys.modules if m.split('.')[0] == 'agents'], 'agents imported'; print('ok')")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    assert_prints_ok_in_a_fresh_process(code)
 
 
 def test_registration_ids_module_prefix_and_time_limit():

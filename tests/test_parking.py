@@ -1,7 +1,4 @@
 """Tests of na_envs/Parking-v0 (issue 8): highway-env parking behind the na_envs conventions."""
-import subprocess
-import sys
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -95,8 +92,7 @@ def test_import_na_envs_does_not_import_highway_env():
             "env = gymnasium.make('na_envs/Parking-v0'); env.reset(seed=0); "
             "assert 'highway_env' in sys.modules; "
             "assert not [m for m in sys.modules if m.split('.')[0] == 'agents']; print('ok')")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    env_checks.assert_prints_ok_in_a_fresh_process(code)
 
 
 # ------------------------------------------------------------------ task data

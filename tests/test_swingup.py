@@ -1,7 +1,4 @@
 """Tests of na_envs/Swingup-v0 (issue 8): dm_control's pendulum swingup behind the na_envs conventions."""
-import subprocess
-import sys
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -56,9 +53,9 @@ def test_registration_and_bad_constructor_arguments():
 
 def test_import_na_envs_imports_neither_mujoco_nor_dm_control():
     code = ("import sys, gymnasium, na_envs; gymnasium.make('na_envs/InvertedPendulum-v0').reset(seed=0); "
-            "assert 'mujoco' not in sys.modules and 'dm_control' not in sys.modules; print('ok')")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+            "assert 'mujoco' not in sys.modules and 'dm_control' not in sys.modules; "
+            "gymnasium.make('na_envs/Swingup-v0'); assert 'dm_control' in sys.modules; print('ok')")
+    shared.assert_prints_ok_in_a_fresh_process(code)
 
 
 # ------------------------------------------------------------------ physics = dm_control's

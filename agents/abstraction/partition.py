@@ -1099,27 +1099,6 @@ def _pairs_by_group(gp: np.ndarray, gq: np.ndarray) -> tuple[np.ndarray, np.ndar
     return op[p_start[g] + off // qc], oq[q_start[g] + off % qc]
 
 
-def _add_row(rows, a, beta, side):
-    """Chebyshev-form rows of a node plus the half-space of `side` (0: a z + beta <= 0, 1: >= 0);
-    the last row (r <= r_max) stays last."""
-    Ac, bc = rows
-    m, k = Ac.shape
-    A2 = np.empty((m + 1, k))
-    b2 = np.empty(m + 1)
-    A2[: m - 1] = Ac[:-1]
-    b2[: m - 1] = bc[:-1]
-    if side == 0:
-        A2[m - 1, :-1] = a
-        b2[m - 1] = -beta
-    else:
-        A2[m - 1, :-1] = -a
-        b2[m - 1] = beta
-    A2[m - 1, -1] = 1.0
-    A2[m] = Ac[-1]
-    b2[m] = bc[-1]
-    return A2, b2
-
-
 def _bar(progress: bool, desc: str, total=None):
     if not progress:
         return None
