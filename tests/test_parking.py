@@ -1,4 +1,5 @@
 """Tests of na_envs/Parking-v0 (issue 8): highway-env parking behind the na_envs conventions."""
+
 import gymnasium as gym
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
 """Tests of na_envs/Swingup-v0 (issue 8): dm_control's pendulum swingup behind the na_envs conventions."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
