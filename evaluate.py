@@ -220,9 +220,9 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**s["report"]["plan"]["exact"])}
                  for s in seeds_out if "failed" not in s and s["report"]["plan"]["exact"]["status"] != "reached"]
     ok = [s for s in seeds_out if "failed" not in s]
-    timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "gains_s", "offline_s")
+    timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "gains_s", "trajectory_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"].get(k, np.nan) for s in ok]))
-              for k in timing_keys} if ok else {}
+              for k in timing_keys if any(k in s["report"]["timing"] for s in ok)}
     rates = _step_rates(logs)
     res = {
         "benchmark": benchmark, "preset": preset_name, "seeds": len(seeds_out),
@@ -280,7 +280,8 @@ def _rates_rows(res):
     rows = [[k, res.get(k)] for k in keys]
     t = res["timing"]
     rows += [[k, t.get(k)] for k in ("data_s", "train_s", "partition_s", "plan_s", "gains_s",
-                                     "control_step_ms_median", "control_step_ms_p99")]
+                                     "trajectory_s", "control_step_ms_median", "control_step_ms_p99")
+             if k in t]
     rows += [["cells built (mean)", res["cells"]["built"]], ["cells on plan (mean)", res["cells"]["on_plan"]],
              ["samples", res["samples"]], ["epsilon", res["epsilon"]["per_state_dim"]]]
     return rows

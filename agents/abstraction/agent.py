@@ -50,7 +50,8 @@ from .minimax import robust_gain
 from .network import ReLUNetwork
 from .partition import CellComplex, key_pattern
 from .planner import Plan, bco_plan, shortest_path
-from .tube_mpc import TubeMPC
+from .trajectory import TrajectoryTracker
+from .tube_mpc import MPCSolution, TubeMPC
 
 
 def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: int = 20):
@@ -85,6 +86,8 @@ class AbstractionAgent:
         self.network: ReLUNetwork | None = None
         self._log: list = []
         self._controller = None
+        self._tracker = None
+        self.trajectory = None
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
@@ -133,6 +136,11 @@ class AbstractionAgent:
         t = time.perf_counter()
         self._precompute_gains(self.active_plan)
         timing["gains_s"] = time.perf_counter() - t
+        self.trajectory = None
+        if self._tracker is not None:
+            t = time.perf_counter()
+            self.trajectory = self._tracker.optimise(np.asarray(task.initial_state, float))
+            timing["trajectory_s"] = time.perf_counter() - t
         self.report = {
             "samples": self.samples, "error_heldout": stats,
             "epsilon": self.epsilon.tolist(), "epsilon_bound": f"{cfg.safety_factor} x heldout_max"
@@ -140,6 +148,7 @@ class AbstractionAgent:
             "disturbance_bound": disturbance.tolist(),
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
             "timing": timing, "plan": self._plan_summary(),
+            "trajectory": self._trajectory_summary(),
         }
         return self
 
@@ -195,6 +204,9 @@ class AbstractionAgent:
         self.epsilon = self.config.safety_factor * err + bound
         self.report["epsilon"], self.report["disturbance_bound"] = self.epsilon.tolist(), bound.tolist()
         self._build_controller()
+        if getattr(self, "trajectory", None) is not None and self.trajectory.ok:   # its tube was for the old eps
+            s = self.trajectory
+            self.trajectory = self._tracker.optimise(s.x_bar[0], u_init=s.u_bar)
 
     def _build_controller(self):
         """Weights, per-cell minimax gains, the tube-MPC and the hybrid controller for eps."""
@@ -247,6 +259,7 @@ class AbstractionAgent:
                            w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
                            tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all")
         self._controller = HybridController(self.mpc, reinit=cfg.reinit)
+        self._tracker = self._build_tracker(gain, tighten_rows) if cfg.tracking == "trajectory" else None
         self.heuristic = None
         if cfg.edge_cost == "geometric":
             dims = np.flatnonzero(q > 0.05 * q.max())
@@ -263,6 +276,33 @@ class AbstractionAgent:
             if cfg.refine_regions else []
         self._obstacle_bits = np.concatenate(obstacle_bits).astype(int) if obstacle_bits \
             else np.zeros(0, int)
+
+    def _build_tracker(self, gain, tighten_rows) -> TrajectoryTracker:
+        """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.trajectory):
+        horizon N_T, P_T = trajectory_terminal_factor x Q, the nominal's input box shrunk towards
+        its centre by trajectory_input_margin (the rest is left to the error feedback)."""
+        cfg, task = self.config, self.task
+        if cfg.trajectory_horizon < 1:
+            raise ValueError(f"tracking='trajectory' needs trajectory_horizon >= 1, got {cfg.trajectory_horizon}")
+        if not 0 <= cfg.trajectory_input_margin < 1:
+            raise ValueError(f"trajectory_input_margin must be in [0, 1), got {cfg.trajectory_input_margin}")
+        lo, hi = np.asarray(task.action_low, float), np.asarray(task.action_high, float)
+        mid, half = (lo + hi) / 2, (1 - cfg.trajectory_input_margin) * (hi - lo) / 2
+        mpc = TubeMPC(self.Q, self.R, horizon=cfg.trajectory_horizon, x_low=task.state_low,
+                      x_high=task.state_high, u_low=mid - half, u_high=mid + half,
+                      w_bound=self.epsilon, gain=gain, P=cfg.trajectory_terminal_factor * self.Q,
+                      tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all")
+        return TrajectoryTracker(mpc, self._locate, self._allowed, self.x_goal, self.u_ref, lo, hi,
+                                 max_iter=cfg.trajectory_iterations, min_horizon=cfg.horizon)
+
+    def _trajectory_summary(self) -> dict | None:
+        s = getattr(self, "trajectory", None)
+        if s is None:
+            return None
+        return {"status": s.status, "horizon": s.horizon, "cost": s.cost,
+                "iterations": s.info.get("iterations"), "qp_solves": s.qp_solves,
+                "x_start": None if s.x_bar is None else s.x_bar[0].tolist(),
+                "x_end": None if s.x_bar is None else s.x_bar[-1].tolist(), "seconds": s.solve_time}
 
     def _target_centre(self):
         """Centre of the target region within the state domain: the box centre for a box, else
@@ -381,16 +421,26 @@ class AbstractionAgent:
         x = np.asarray(obs, float).ravel()
         if x.size != self.task.n_state or not np.all(np.isfinite(x)):
             raise ValueError(f"observation must be a finite vector of length {self.task.n_state}, got {obs!r}")
+        start_s = 0.0
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             self._controller.reset()
             self._log = []
             self.replans = 0
-        x_ref, u_ref = self._reference(x)
-        self._controller.set_transition(locate=self._locate, allowed=self._allowed,
-                                        x_ref=x_ref, u_ref=u_ref)
-        in_tube = self._controller.contains(x)
-        x_pred = None if self._controller.x_bar is None else self._controller.x_bar.tolist()
-        u, info = self._controller.step(x)
+            if self._tracker is not None:   # its time counts in the first step's solve_ms
+                t0 = time.perf_counter()
+                self._start_trajectory(x)
+                start_s = time.perf_counter() - t0
+        out = None if self._tracker is None else self._tracker.step(x)
+        if out is not None:         # along the optimised trajectory (tracking="trajectory")
+            u, info = out
+            x_ref, in_tube, x_pred = self.x_goal, self._tracker.last_in_tube, self._tracker.last_x_pred
+        else:
+            x_ref, u_ref = self._reference(x)
+            self._controller.set_transition(locate=self._locate, allowed=self._allowed,
+                                            x_ref=x_ref, u_ref=u_ref)
+            in_tube = self._controller.contains(x)
+            x_pred = None if self._controller.x_bar is None else self._controller.x_bar.tolist()
+            u, info = self._controller.step(x)
         z = np.concatenate([x, u])
         used = info.mode
         in_cell = used is not None and self._in_cell(used, z)
@@ -399,9 +449,18 @@ class AbstractionAgent:
             "u_bar": info.u_bar.tolist(), "tube": info.tube_halfwidth.tolist(),
             "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
             "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
-            "solve_ms": 1e3 * info.solve_time,
+            "solve_ms": 1e3 * (info.solve_time + start_s),
         })
         return u.astype(self.env.action_space.dtype), state
+
+    def _start_trajectory(self, x0) -> None:
+        """Start tracking from x0: the offline trajectory when it starts at x0, else one
+        re-optimised from x0, warm-started with the offline inputs."""
+        s = self.trajectory
+        if s is not None and s.ok and np.array_equal(s.x_bar[0], x0):
+            self._tracker.start(x0, solution=s)
+        else:
+            self._tracker.start(x0, u_init=None if s is None or not s.ok else s.u_bar)
 
     def _in_cell(self, key: str, z, tol: float = 1e-7) -> bool:
         """Whether z lies in the (closed) cell ``key``: the model-validity check of one step."""
@@ -425,6 +484,10 @@ class AbstractionAgent:
             "plan": self.plan.to_dict(), "bco": None if self.bco is None else self.bco.to_dict()}))
         (d / "report.json").write_text(json.dumps(self.report, indent=2, default=float))
         (d / "loss.json").write_text(json.dumps(getattr(self, "loss_history", {})))
+        s = self.trajectory
+        if s is not None and s.ok:
+            np.savez(d / "trajectory.npz", x_bar=s.x_bar, u_bar=s.u_bar, tube=s.tube_halfwidth,
+                     modes=np.array([md.key for md in s.modes]))
 
     @classmethod
     def load(cls, directory, env) -> "AbstractionAgent":
@@ -441,7 +504,16 @@ class AbstractionAgent:
         loss = d / "loss.json"
         agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}
         agent._set_route(agent.active_plan)
+        if (d / "trajectory.npz").exists():
+            agent.trajectory = agent._load_trajectory(d / "trajectory.npz")
         return agent
+
+    def _load_trajectory(self, path) -> MPCSolution:
+        """The offline trajectory saved by :meth:`save` (its cells rebuilt from their keys)."""
+        t, summary = np.load(path), self.report.get("trajectory") or {}
+        modes = [self.complex.cell(key_pattern(str(k))) for k in t["modes"]]
+        return MPCSolution(summary.get("status", "optimal"), t["x_bar"], t["u_bar"], modes,
+                           len(modes), cost=summary.get("cost", np.inf), tube_halfwidth=t["tube"])
 
 
 class TransitionQPCost:

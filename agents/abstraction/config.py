@@ -42,7 +42,12 @@ class AgentConfig:
     gain_r: tuple = ()                  # minimax R (35); () -> R of the MPC
     alpha: float = 0.9                  # discount of the game (35)
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
-    tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target"
+    tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
+                                        # "trajectory" (agents.abstraction.trajectory)
+    trajectory_horizon: int = 0         # N_T, steps of the optimised nominal ("trajectory" only)
+    trajectory_input_margin: float = 0.1    # fraction of the input range left to the feedback
+    trajectory_terminal_factor: float = 1e4  # P_T = factor x Q at step N_T (no hard terminal set)
+    trajectory_iterations: int = 30     # QPs of the sequential-QP line search
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
 
@@ -79,6 +84,8 @@ _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=20, reinit="always",
 # step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
 # tightened input box within 2 steps and every QP is infeasible.
 _LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety")
+_SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
+                        q_weights=(1.0, 0.01), reinit="always", tighten="safety")
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
@@ -126,16 +133,15 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
                              train_options={"epochs": 200, "batch_size": 64},
                              reinit="always", tighten="safety"),
     },
-    # dm_control swing-up (issue 8): the best configuration-only setting measured (0/11 seeds swing
-    # up: the target-tracking tube-MPC pushes against gravity and never pumps; README, "Swing-up").
+    # dm_control swing-up (issue 8): the receding-horizon MPC (20 steps) never pumps energy, so
+    # the nominal is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then
+    # the tube-MPC catches and holds (agents.abstraction.trajectory; README, "Swing-up").
     # 64 neurons: the 16 of the pendulum preset leave a one-step error of 0.066 rad/s, close to
     # the 0.08 rad/s the torque can change per step, and every QP is infeasible.
     "swingup": {
-        "default": AgentConfig(samples=4000, hidden=(64,), target="acceleration", tracking="target",
-                               horizon=20, q_weights=(1.0, 0.01), reinit="always", tighten="safety",
+        "default": AgentConfig(samples=4000, hidden=(64,), target="acceleration", **_SWINGUP_CONTROL,
                                train_options={"epochs": 10000, "lr": 3e-3}, **_PENDULUM_GAIN),
-        "quick": AgentConfig(samples=2000, hidden=(32,), target="acceleration", tracking="target",
-                             horizon=15, q_weights=(1.0, 0.01), reinit="always", tighten="safety",
+        "quick": AgentConfig(samples=2000, hidden=(32,), target="acceleration", **_SWINGUP_CONTROL,
                              train_options={"epochs": 2000, "lr": 3e-3}, **_PENDULUM_GAIN),
     },
 }

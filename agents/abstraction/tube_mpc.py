@@ -191,7 +191,7 @@ class MPCSolution:
 
     @property
     def ok(self) -> bool:
-        return self.status in ("optimal", "short_horizon", "relaxed")
+        return self.status in ("optimal", "short_horizon", "relaxed", "uncertified")
 
 
 def _mat(M, shape, name):

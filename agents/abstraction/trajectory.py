@@ -1,0 +1,203 @@
+"""A long nominal trajectory through the cells, and the hybrid controller that tracks it.
+
+For tasks whose cell path is not a motion the inputs can make directly -- a torque-limited
+swing-up must pump energy over several swings, so from the hanging cell the upright cell is
+reached only by first going the other way -- the receding-horizon tube-MPC (horizon ~20 steps)
+sees no progress and pushes against gravity.  ``tracking="trajectory"`` instead optimises one
+nominal motion over a long horizon N_T (hundreds of steps) on the piecewise-affine model of the
+network, and tracks it with the per-cell minimax error gain:
+
+    u_t = u_bar_t - K_{sigma_t} (x_t - x_bar_t)                       (eq. 31, time-indexed nominal)
+
+**Optimisation** (``optimise_trajectory``): the cost is (33) over N_T steps,
+J(U) = sum_{i=1}^{N_T - 1} ||x_i - x_r||_Q^2 + ||x_{N_T} - x_r||_P^2 + sum_i ||u_i - u_r||_R^2, with
+x_{i+1} = A_{sigma_i} x_i + B_{sigma_i} u_i + c_{sigma_i} the network's exact affine map of the
+cell holding (x_i, u_i) (eq. 14), plus an exact penalty on predicted states outside the domain
+and on steps in barrier cells.  It is a sequential QP on the mode sequence with a backtracking
+line search: from the current inputs U, roll out the modes; solve the tube-MPC QP with those
+modes' maps (domain and input box, no cell rows: ``TubeMPC.solve(cell_constraints=False)``) for
+U_qp; accept U + a (U_qp - U) for the largest a in 1, 1/2, ..., 2^-6 whose rollout lowers J.
+J falls at every accepted step, so the iteration cannot cycle (the undamped iteration of
+``TubeMPC.solve_sequence`` oscillates over long horizons).  It stops when the rolled-out modes
+no longer change, when no step lowers J, or after ``max_iter`` QPs.  A final QP constrains
+every step to its mode's cell (tightened as the agent's ``tighten`` says) and the tube, as
+``solve_sequence``'s final solve does; if the tightening makes it infeasible, the last
+mode-fixed solution is kept (status "uncertified": its modes equal its rollout's, but pairs near
+a cell face are not kept a tube-width inside).
+
+**Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
+measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
+of the trajectory is re-optimised from the measured state (shrinking horizon, warm-started with
+the remaining inputs).  When the trajectory is used up, ``step`` returns None and the agent's
+receding-horizon controller takes over (catch and hold the target).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .controller import StepInfo
+from .tube_mpc import MPCSolution, Terminal, TubeMPC, mode_key
+
+__all__ = ["rollout_cost", "optimise_trajectory", "TrajectoryTracker"]
+
+
+def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
+    """(J, modes) of the inputs U rolled through the piecewise model from x0 (module docstring).
+
+    J is the cost (33) of the rollout plus ``mpc.soft_weight`` times the total distance of the
+    predicted states outside the domain box and the number of steps in disallowed cells, plus
+    the QP's exact penalty soft_weight (s + s^2) on the largest violation s of a state terminal
+    set H x_N <= h."""
+    x, J, modes, penalty = np.asarray(x0, float), 0.0, [], 0.0
+    N = len(U)
+    for i, u in enumerate(np.asarray(U, float)):
+        md = locate(np.concatenate([x, u]))
+        if md is None or (allowed is not None and not allowed(md)):
+            penalty += 1.0
+            md = md if md is not None else (modes[-1] if modes else None)
+            if md is None:
+                return np.inf, None
+        A, B, c = mpc._map(md)
+        x = A @ x + B @ u + c
+        modes.append(md)
+        d, du = x - x_ref, u - u_ref
+        J += d @ ((mpc.P if i == N - 1 else mpc.Q) @ d) + du @ (mpc.R @ du)
+        penalty += np.maximum(x - mpc.x_high, 0).sum() + np.maximum(mpc.x_low - x, 0).sum()
+    if terminal is not None and not terminal.joint:
+        slack = max(0.0, float(np.max(terminal.H @ x - terminal.h)))
+        penalty += slack + slack ** 2
+    return float(J + mpc.soft_weight * penalty), modes
+
+
+def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
+                        terminal: Terminal | None = None, u_init=None, horizon: int | None = None,
+                        max_iter: int = 30, max_halvings: int = 6) -> MPCSolution:
+    """The nominal trajectory of the module docstring: an MPCSolution over ``horizon`` steps
+    (default ``mpc.N``), with ``info["iterations"]``, ``info["rollout_cost"]`` and
+    ``info["line_search"]`` (step sizes taken).  ``u_init`` (k x m, k <= horizon) warm-starts it
+    (padded with its last input); default u_ref held."""
+    t_start = time.perf_counter()
+    N = mpc.N if horizon is None else int(horizon)
+    x0 = np.asarray(x0, float)
+    x_ref, u_ref = mpc._refs(x_ref, u_ref)
+    U = np.tile(u_ref, (N, 1)) if u_init is None or not len(u_init) else \
+        np.asarray(u_init, float).reshape(-1, mpc.m)
+    if len(U) < N:
+        U = np.vstack([U, np.tile(U[-1], (N - len(U), 1))])
+    U = np.clip(U[:N], mpc.u_low, mpc.u_high)
+    J, modes = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
+    if modes is None:
+        return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
+                           solve_time=time.perf_counter() - t_start)
+    steps, qp_solves, qp_it, last = [], 0, 0, None
+    for _ in range(max_iter):
+        s = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
+                      terminal_soft=terminal is not None)
+        qp_solves += 1
+        qp_it += s.qp_iterations
+        if not s.ok:
+            break
+        a, accepted = 1.0, False
+        for _ in range(max_halvings + 1):
+            U_new = U + a * (s.u_bar - U)
+            J_new, modes_new = rollout_cost(mpc, x0, U_new, locate, allowed, x_ref, u_ref, terminal)
+            if J_new < J:
+                accepted = True
+                break
+            a /= 2
+        if not accepted:
+            last = s if [mode_key(md) for md in s.modes] == [mode_key(md) for md in modes] else last
+            break
+        steps.append(a)
+        same = a == 1.0 and [mode_key(p) for p in modes_new] == [mode_key(p) for p in modes]
+        U, J, modes = U_new, J_new, modes_new
+        if same:       # the QP's solution rolls out to its own modes: a fixed point
+            last = s
+            break
+    final = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=True,
+                      terminal_soft=terminal is not None)
+    qp_solves += 1
+    qp_it += final.qp_iterations
+    if not final.ok:
+        if last is None:
+            last = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
+                             terminal_soft=terminal is not None)
+            qp_solves += 1
+        final = last
+        if final.ok:
+            final.status = "uncertified"
+    final.mode_iterations = len(steps)
+    final.qp_solves, final.qp_iterations = qp_solves, qp_it
+    final.info.update(iterations=len(steps), rollout_cost=J, line_search=steps)
+    final.solve_time = time.perf_counter() - t_start
+    return final
+
+
+class TrajectoryTracker:
+    """Track an optimised nominal trajectory (module docstring).
+
+    mpc: the long-horizon TubeMPC (its horizon is N_T, its input box the nominal's, narrower than
+    the saturation box ``u_low``/``u_high`` so the error feedback has room).  locate/allowed: as
+    for ``TubeMPC.solve_sequence``.  min_horizon: re-optimise only while at least this many steps
+    are left (else hand over).  tube_tol: slack of the tube-exit test."""
+
+    def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
+                 terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
+                 tube_tol: float = 1e-9):
+        self.mpc, self.locate, self.allowed = mpc, locate, allowed
+        self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
+        self.u_low, self.u_high = np.asarray(u_low, float), np.asarray(u_high, float)
+        self.terminal, self.max_iter, self.min_horizon = terminal, max_iter, min_horizon
+        self.tube_tol = tube_tol
+        self.solution: MPCSolution | None = None
+        self.t, self._offset, self.reoptimisations = 0, 0, 0
+        self.last_in_tube = None    # whether the last measured x lay in its step's tube
+        self.last_x_pred = None     # the nominal the last step was predicted at
+
+    def optimise(self, x0, u_init=None, horizon=None) -> MPCSolution:
+        return optimise_trajectory(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
+                                   self.terminal, u_init=u_init, horizon=horizon,
+                                   max_iter=self.max_iter)
+
+    def start(self, x0, u_init=None, solution: MPCSolution | None = None) -> MPCSolution:
+        """Track from step 0 the given ``solution`` (made from x0), else one optimised from x0
+        (warm start ``u_init``)."""
+        self.solution = self.optimise(x0, u_init) if solution is None else solution
+        self.t, self._offset, self.reoptimisations = 0, 0, 0
+        self.last_in_tube, self.last_x_pred = None, None
+        return self.solution
+
+    @property
+    def active(self) -> bool:
+        s = self.solution
+        return s is not None and s.ok and self.t - self._offset < s.horizon
+
+    def step(self, x):
+        """(u, StepInfo) for the measured x at the current step, or None once the trajectory is
+        used up (or failed): the caller's controller takes over."""
+        if not self.active:
+            return None
+        t0 = time.perf_counter()
+        x = np.asarray(x, float)
+        s, k = self.solution, self.t - self._offset
+        in_tube = bool(np.all(np.abs(x - s.x_bar[k]) <= s.tube_halfwidth[k] + self.tube_tol))
+        self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
+        reoptimised = False
+        if not in_tube and s.horizon - k >= self.min_horizon:
+            new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k)
+            self.reoptimisations += 1
+            reoptimised = True
+            if new.ok:
+                self.solution, self._offset, s, k = new, self.t, new, 0
+        md = s.modes[k]
+        K = self.mpc.gain(md)
+        u = s.u_bar[k] - K @ (x - s.x_bar[k])
+        u_sat = np.minimum(np.maximum(u, self.u_low), self.u_high)
+        saturated = bool((np.abs(u_sat - u) > 1e-12).any())
+        info = StepInfo(s.status, mode_key(md), s.x_bar[k].copy(), s.u_bar[k].copy(),
+                        s.tube_halfwidth[k].copy(), saturated, reoptimised,
+                        time.perf_counter() - t0, s.horizon - k, False, 0, None)
+        self.t += 1
+        return u_sat, info
