@@ -112,3 +112,27 @@ def test_transition_qp_edge_cost_is_a_valid_weight(pendulum_agent):
     values = [cost(start, nb) for nb in agent.complex.neighbours(start.pattern)]
     assert values and all(v >= 0 for v in values)
     assert any(np.isfinite(v) for v in values)
+
+
+def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(tmp_path):
+    """tracking="trajectory": the first N_T steps track the nominal optimised at learn time (from
+    the task's initial state), the tube-MPC takes over after; a saved agent acts the same."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=100)
+    cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=40)
+    agent = AbstractionAgent(env, cfg).learn(seed=0)
+    s = agent.trajectory
+    assert agent.report["trajectory"]["status"] == s.status and s.ok and s.horizon == 40
+    x0 = np.asarray(env.unwrapped.task.initial_state, float)
+    np.testing.assert_array_equal(s.x_bar[0], x0)
+    rec = run_episode(env, agent, seed=3, initial_state=x0, success_kind="reach_and_hold")
+    log = agent.episode_log()
+    assert rec.success
+    if agent._tracker.reoptimisations == 0:
+        np.testing.assert_allclose([e["x_bar"] for e in log[:40]], s.x_bar[:40])
+        assert all(e["in_tube"] for e in log[:40])
+    assert [e["nominal"] for e in log] == ["trajectory"] * 40 + ["mpc"] * (len(log) - 40)
+    agent.save(tmp_path)
+    again = AbstractionAgent.load(tmp_path, env)
+    np.testing.assert_array_equal(again.trajectory.u_bar, s.u_bar)
+    rec2 = run_episode(env, again, seed=3, initial_state=x0, success_kind="reach_and_hold")
+    np.testing.assert_allclose(rec2.actions, rec.actions, atol=1e-9)

@@ -31,7 +31,8 @@ state is in.
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
 that cell (model validity), the nominal state predicted for this step at the previous one
 (``x_pred``) and the nominal used now (``x_bar``), whether x lay in the predicted tube, the tube
-cross-section, QP status and saturation.
+cross-section, QP status and saturation, and which nominal was tracked ("trajectory" along the
+optimised nominal of ``tracking="trajectory"``, else "mpc").
 """
 from __future__ import annotations
 
@@ -450,6 +451,7 @@ class AbstractionAgent:
             "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
             "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
             "solve_ms": 1e3 * (info.solve_time + start_s),
+            "nominal": "mpc" if out is None else "trajectory",
         })
         return u.astype(self.env.action_space.dtype), state
 

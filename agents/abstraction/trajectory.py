@@ -75,8 +75,9 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
                         terminal: Terminal | None = None, u_init=None, horizon: int | None = None,
                         max_iter: int = 30, max_halvings: int = 6) -> MPCSolution:
     """The nominal trajectory of the module docstring: an MPCSolution over ``horizon`` steps
-    (default ``mpc.N``), with ``info["iterations"]``, ``info["rollout_cost"]`` and
-    ``info["line_search"]`` (step sizes taken).  ``u_init`` (k x m, k <= horizon) warm-starts it
+    (default ``mpc.N``), with ``info["iterations"]``, ``info["rollout_cost"]`` (J of the last
+    accepted inputs), ``info["rollout_costs"]`` (J of the start and of every accepted step) and
+    ``info["line_search"]`` (the step sizes taken).  ``u_init`` (k x m, k <= horizon) warm-starts it
     (padded with its last input); default u_ref held."""
     t_start = time.perf_counter()
     N = mpc.N if horizon is None else int(horizon)
@@ -91,7 +92,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     if modes is None:
         return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
                            solve_time=time.perf_counter() - t_start)
-    steps, qp_solves, qp_it, last = [], 0, 0, None
+    steps, costs, qp_solves, qp_it, last = [], [J], 0, 0, None
     for _ in range(max_iter):
         s = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
                       terminal_soft=terminal is not None)
@@ -111,6 +112,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
             last = s if [mode_key(md) for md in s.modes] == [mode_key(md) for md in modes] else last
             break
         steps.append(a)
+        costs.append(J_new)
         same = a == 1.0 and [mode_key(p) for p in modes_new] == [mode_key(p) for p in modes]
         U, J, modes = U_new, J_new, modes_new
         if same:       # the QP's solution rolls out to its own modes: a fixed point
@@ -130,7 +132,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
             final.status = "uncertified"
     final.mode_iterations = len(steps)
     final.qp_solves, final.qp_iterations = qp_solves, qp_it
-    final.info.update(iterations=len(steps), rollout_cost=J, line_search=steps)
+    final.info.update(iterations=len(steps), rollout_cost=J, rollout_costs=costs, line_search=steps)
     final.solve_time = time.perf_counter() - t_start
     return final
 

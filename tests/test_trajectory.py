@@ -1,0 +1,126 @@
+"""The long-horizon nominal trajectory (sequential QP with line search) and its tracker, on a
+torque-limited piecewise-affine pendulum that must swing back before it can go up."""
+import numpy as np
+import pytest
+
+from agents.abstraction.minimax import robust_gain
+from agents.abstraction.trajectory import TrajectoryTracker, optimise_trajectory, rollout_cost
+from agents.abstraction.tube_mpc import TubeMPC
+from tests._control_fixtures import Mode, box
+
+DT, GRAVITY, TORQUE = 0.05, 10.0, 4.0     # |u| <= 0.9: 36 % of the gravity torque
+GOAL = np.array([np.pi, 0.0])
+
+
+def pendulum_cells(width=np.pi / 6):
+    """theta from hanging (upright = pi), theta_ddot = -g sin(theta) - 0.2 theta_dot + 4 u with sin
+    interpolated linearly on each theta cell (a continuous PWA model, Euler step DT)."""
+    edges = np.arange(-np.pi, 1.5 * np.pi + 1e-9, width)
+    cells = []
+    for j, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        slope = (np.sin(hi) - np.sin(lo)) / (hi - lo)
+        A = np.array([[1.0, DT], [-DT * GRAVITY * slope, 1.0 - 0.2 * DT]])
+        c = np.array([0.0, -DT * GRAVITY * (np.sin(lo) - slope * lo)])
+        H, h = box([lo, -10, -1], [hi, 10, 1])
+        cells.append(Mode(A, np.array([[0.0], [DT * TORQUE]]), c, H, h, f"c{j}"))
+    return cells
+
+
+CELLS = pendulum_cells()
+
+
+def locate(z):
+    for md in CELLS:
+        if md.contains(z, tol=1e-12):
+            return md
+    return None
+
+
+def make_mpc(horizon=80):
+    Q = np.diag([1 / 7.85 ** 2, 0.01 / 400])
+
+    def gain(md):
+        return robust_gain(md.A, md.B, np.diag([10.0, 0.1]), 0.01 * np.eye(1), 0.99).K
+
+    def tighten(md):        # the theta_dot walls (domain rows) only, as tighten="safety" does
+        return np.abs(md.H[:, 1]) > 0
+
+    return TubeMPC(Q, 2.5e-3 * np.eye(1), horizon=horizon, x_low=[-np.pi, -10],
+                   x_high=[1.5 * np.pi, 10], u_low=[-0.9], u_high=[0.9], w_bound=[1e-4, 1e-4],
+                   gain=gain, P=1e4 * Q, tighten_rows=tighten, tighten_inputs=False)
+
+
+def step(x, u):
+    md = locate(np.concatenate([x, u]))
+    return md.A @ x + md.B @ u + md.c
+
+
+@pytest.fixture(scope="module")
+def swing():
+    mpc = make_mpc()
+    return mpc, optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0])
+
+
+def test_the_trajectory_swings_up_through_its_own_cells(swing):
+    mpc, s = swing
+    assert s.status == "optimal" and s.horizon == 80
+    assert abs(s.x_bar[-1, 0] - np.pi) < 0.1 and abs(s.x_bar[-1, 1]) < 1.0
+    assert s.x_bar[:, 0].min() < -0.3            # it swung back first: not a direct lift
+    assert np.all(np.abs(s.u_bar) <= 0.9 + 1e-9)
+    for i, md in enumerate(s.modes):              # each step in its cell, with that cell's map
+        z = np.concatenate([s.x_bar[i], s.u_bar[i]])
+        assert md.contains(z, tol=1e-7)
+        np.testing.assert_allclose(s.x_bar[i + 1], md.A @ s.x_bar[i] + md.B @ s.u_bar[i] + md.c,
+                                   atol=1e-9)
+    # its inputs rolled out through the model give back the same modes and the reported cost
+    J, modes = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
+    assert [m.key for m in modes] == [m.key for m in s.modes]
+    assert J == pytest.approx(s.cost, rel=1e-6)
+
+
+def test_every_accepted_step_lowers_the_rollout_cost(swing):
+    mpc, s = swing
+    J0, _ = rollout_cost(mpc, np.zeros(2), np.zeros((80, 1)), locate, None, GOAL, np.zeros(1))
+    costs = s.info["rollout_costs"]
+    assert costs[0] == pytest.approx(J0) and len(costs) == s.info["iterations"] + 1 >= 2
+    assert np.all(np.diff(costs) < 0)
+    assert all(0 < a <= 1 for a in s.info["line_search"])
+
+
+def test_warm_start_from_the_solution_keeps_it(swing):
+    mpc, s = swing
+    again = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0], u_init=s.u_bar)
+    assert again.status == "optimal" and again.cost <= s.cost * (1 + 1e-9)
+
+
+def _track(tracker, x0, solution=None, kick_at=None, kick=None, steps=80, seed=0):
+    rng = np.random.default_rng(seed)
+    x, in_tube = np.asarray(x0, float), []
+    tracker.start(x, solution=solution)
+    for t in range(steps):
+        if t == kick_at:
+            x = x + kick
+        out = tracker.step(x)
+        assert out is not None
+        u, info = out
+        in_tube.append(tracker.last_in_tube)
+        x = step(x, u) + rng.uniform(-1e-4, 1e-4, 2)     # |w| <= eps: the tube's W
+    return x, in_tube, tracker.step(x)
+
+
+def test_tracker_stays_in_the_tube_and_hands_over_at_the_end(swing):
+    mpc, s = swing
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0])
+    x, in_tube, after = _track(tracker, np.zeros(2), solution=s)
+    assert all(in_tube) and tracker.reoptimisations == 0
+    assert after is None                          # used up: the caller's controller takes over
+    assert abs(x[0] - np.pi) < 0.1 and abs(x[1]) < 1.0
+
+
+def test_tracker_reoptimises_after_a_kick_out_of_the_tube():
+    mpc = make_mpc()
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0])
+    x, in_tube, _ = _track(tracker, np.zeros(2), kick_at=20, kick=np.array([0.0, 0.5]))
+    assert in_tube[20] is False and tracker.reoptimisations >= 1
+    assert all(in_tube[21:])
+    assert abs(x[0] - np.pi) < 0.1 and abs(x[1]) < 1.0
