@@ -25,7 +25,12 @@ Tracking (``config.tracking``): "target" tracks the target region's centre with 
 holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells
 grouped by their obstacle-face bits: the plan says on which side of each obstacle to go) and the
 target centre once the plan's last region is reached. Leaving the plan re-plans from the cell the
-state is in.
+state is in. "trajectory" (``agents.abstraction.trajectory``) optimises one long nominal motion
+(``trajectory_horizon`` steps) on the piecewise-affine model at learn time, from the task's
+initial state (re-optimised from another start, warm-started), tracks it with the per-cell minimax
+gains, re-optimises when the state leaves its tube, and hands over to the tube-MPC above (target
+tracking) when it is used up: for motions a short horizon cannot see, like a torque-limited
+swing-up that must pump energy for hundreds of steps.
 
 ``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
