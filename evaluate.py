@@ -466,6 +466,15 @@ def _figures_reach(benchmark, seeds_out, out_dir, args):
     s0 = next(s for s in seeds_out if s.get("seed") == 0)
     names = tuple(agent.task.state_names[:2]) or ("x0", "x1")
     _common_figures(agent, s0, out_dir, (0, 1), names)
+    logs = s0.get("logs") or []
+    if agent.trajectory is not None and logs:     # tracking="trajectory": nominal, tube and real
+        from agents.figures import plot_phase, plot_tube_time
+
+        run = {"seed 0, episode 0 (optimised nominal, then the tube-MPC)": logs[0]}
+        target = getattr(agent.task.target, "low", None)
+        band = None if target is None else (agent.task.target.low[0], agent.task.target.high[0])
+        plot_tube_time(out_dir / "trajectory_tube.png", run, dt=agent.task.dt, name=names[0], target=band)
+        plot_phase(out_dir / "trajectory_phase.png", run, names=names)
 
 
 def _comparison_data(seeds_out):
