@@ -121,7 +121,8 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
                              train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
-    # highway-env parking (issue 8): the best setting measured, 13/24 episodes (README, "Parking").
+    # highway-env parking (issue 8): the best setting measured; 16/40 episodes over 20 seeds
+    # (README, "Simulators nobody here wrote": control near the spot fails, not the plan).
     # 12 neurons: with 25 the A* plan ran out of its budget (58k cells); speed weighted low.
     "parking": {
         "default": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
