@@ -36,7 +36,7 @@ def locate(z):
     return None
 
 
-def make_mpc(horizon=80):
+def make_mpc(horizon=80, tighten_all=False):
     Q = np.diag([1 / 7.85 ** 2, 0.01 / 400])
 
     def gain(md):
@@ -47,7 +47,8 @@ def make_mpc(horizon=80):
 
     return TubeMPC(Q, 2.5e-3 * np.eye(1), horizon=horizon, x_low=[-np.pi, -10],
                    x_high=[1.5 * np.pi, 10], u_low=[-0.9], u_high=[0.9], w_bound=[1e-4, 1e-4],
-                   gain=gain, P=1e4 * Q, tighten_rows=tighten, tighten_inputs=False)
+                   gain=gain, P=1e4 * Q, tighten_rows=None if tighten_all else tighten,
+                   tighten_inputs=False)
 
 
 def step(x, u):
@@ -73,14 +74,15 @@ def test_the_trajectory_swings_up_through_its_own_cells(swing):
         np.testing.assert_allclose(s.x_bar[i + 1], md.A @ s.x_bar[i] + md.B @ s.u_bar[i] + md.c,
                                    atol=1e-9)
     # its inputs rolled out through the model give back the same modes and the reported cost
-    J, modes = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
+    J, modes, states = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
     assert [m.key for m in modes] == [m.key for m in s.modes]
+    np.testing.assert_allclose(states, s.x_bar, atol=1e-9)
     assert J == pytest.approx(s.cost, rel=1e-6)
 
 
 def test_every_accepted_step_lowers_the_rollout_cost(swing):
     mpc, s = swing
-    J0, _ = rollout_cost(mpc, np.zeros(2), np.zeros((80, 1)), locate, None, GOAL, np.zeros(1))
+    J0, _, _ = rollout_cost(mpc, np.zeros(2), np.zeros((80, 1)), locate, None, GOAL, np.zeros(1))
     costs = s.info["rollout_costs"]
     assert costs[0] == pytest.approx(J0) and len(costs) == s.info["iterations"] + 1 >= 2
     assert np.all(np.diff(costs) < 0)
@@ -91,6 +93,18 @@ def test_warm_start_from_the_solution_keeps_it(swing):
     mpc, s = swing
     again = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0], u_init=s.u_bar)
     assert again.status == "optimal" and again.cost <= s.cost * (1 + 1e-9)
+
+
+def test_infeasible_tightening_keeps_the_rollout_as_uncertified():
+    """Every cell face tightened by the tube: the nominal's pairs near a face have no room, the
+    final QP fails, and the accepted inputs with their own rollout are returned."""
+    mpc = make_mpc(tighten_all=True)
+    s = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0])
+    assert s.status == "uncertified" and s.ok
+    J, modes, states = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
+    np.testing.assert_allclose(states, s.x_bar, atol=1e-12)
+    assert [m.key for m in modes] == [m.key for m in s.modes] and J == s.cost
+    assert s.tube_halfwidth.shape == s.x_bar.shape
 
 
 def _track(tracker, x0, solution=None, kick_at=None, kick=None, steps=80, seed=0):

@@ -210,9 +210,10 @@ class AbstractionAgent:
         self.epsilon = self.config.safety_factor * err + bound
         self.report["epsilon"], self.report["disturbance_bound"] = self.epsilon.tolist(), bound.tolist()
         self._build_controller()
-        if getattr(self, "trajectory", None) is not None and self.trajectory.ok:   # its tube was for the old eps
+        if self.trajectory is not None and self.trajectory.ok:   # its tube was for the old eps
             s = self.trajectory
             self.trajectory = self._tracker.optimise(s.x_bar[0], u_init=s.u_bar)
+            self.report["trajectory"] = self._trajectory_summary()
 
     def _build_controller(self):
         """Weights, per-cell minimax gains, the tube-MPC and the hybrid controller for eps."""
@@ -302,7 +303,7 @@ class AbstractionAgent:
                                  max_iter=cfg.trajectory_iterations, min_horizon=cfg.horizon)
 
     def _trajectory_summary(self) -> dict | None:
-        s = getattr(self, "trajectory", None)
+        s = self.trajectory
         if s is None:
             return None
         return {"status": s.status, "horizon": s.horizon, "cost": s.cost,

@@ -21,9 +21,9 @@ J falls at every accepted step, so the iteration cannot cycle (the undamped iter
 ``TubeMPC.solve_sequence`` oscillates over long horizons).  It stops when the rolled-out modes
 no longer change, when no step lowers J, or after ``max_iter`` QPs.  A final QP constrains
 every step to its mode's cell (tightened as the agent's ``tighten`` says) and the tube, as
-``solve_sequence``'s final solve does; if the tightening makes it infeasible, the last
-mode-fixed solution is kept (status "uncertified": its modes equal its rollout's, but pairs near
-a cell face are not kept a tube-width inside).
+``solve_sequence``'s final solve does; if the tightening makes it infeasible, the accepted
+inputs and their rollout are kept (status "uncertified": consistent with the model, but pairs
+near a cell face are not kept a tube-width inside).
 
 **Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
 measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
@@ -44,13 +44,15 @@ __all__ = ["rollout_cost", "optimise_trajectory", "TrajectoryTracker"]
 
 
 def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
-    """(J, modes) of the inputs U rolled through the piecewise model from x0 (module docstring).
+    """(J, modes, states) of the inputs U rolled through the piecewise model from x0 (module
+    docstring); states is (len(U) + 1, n).
 
     J is the cost (33) of the rollout plus ``mpc.soft_weight`` times the total distance of the
     predicted states outside the domain box and the number of steps in disallowed cells, plus
     the QP's exact penalty soft_weight (s + s^2) on the largest violation s of a state terminal
     set H x_N <= h."""
     x, J, modes, penalty = np.asarray(x0, float), 0.0, [], 0.0
+    states = [x]
     N = len(U)
     for i, u in enumerate(np.asarray(U, float)):
         md = locate(np.concatenate([x, u]))
@@ -58,17 +60,18 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
             penalty += 1.0
             md = md if md is not None else (modes[-1] if modes else None)
             if md is None:
-                return np.inf, None
+                return np.inf, None, None
         A, B, c = mpc._map(md)
         x = A @ x + B @ u + c
         modes.append(md)
+        states.append(x)
         d, du = x - x_ref, u - u_ref
         J += d @ ((mpc.P if i == N - 1 else mpc.Q) @ d) + du @ (mpc.R @ du)
         penalty += np.maximum(x - mpc.x_high, 0).sum() + np.maximum(mpc.x_low - x, 0).sum()
     if terminal is not None and not terminal.joint:
         slack = max(0.0, float(np.max(terminal.H @ x - terminal.h)))
         penalty += slack + slack ** 2
-    return float(J + mpc.soft_weight * penalty), modes
+    return float(J + mpc.soft_weight * penalty), modes, np.array(states)
 
 
 def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
@@ -88,11 +91,11 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     if len(U) < N:
         U = np.vstack([U, np.tile(U[-1], (N - len(U), 1))])
     U = np.clip(U[:N], mpc.u_low, mpc.u_high)
-    J, modes = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
+    J, modes, X = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
     if modes is None:
         return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
                            solve_time=time.perf_counter() - t_start)
-    steps, costs, qp_solves, qp_it, last = [], [J], 0, 0, None
+    steps, costs, qp_solves, qp_it = [], [J], 0, 0
     for _ in range(max_iter):
         s = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
                       terminal_soft=terminal is not None)
@@ -103,33 +106,31 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
         a, accepted = 1.0, False
         for _ in range(max_halvings + 1):
             U_new = U + a * (s.u_bar - U)
-            J_new, modes_new = rollout_cost(mpc, x0, U_new, locate, allowed, x_ref, u_ref, terminal)
+            J_new, modes_new, X_new = rollout_cost(mpc, x0, U_new, locate, allowed, x_ref, u_ref,
+                                                   terminal)
             if J_new < J:
                 accepted = True
                 break
             a /= 2
         if not accepted:
-            last = s if [mode_key(md) for md in s.modes] == [mode_key(md) for md in modes] else last
             break
         steps.append(a)
         costs.append(J_new)
         same = a == 1.0 and [mode_key(p) for p in modes_new] == [mode_key(p) for p in modes]
-        U, J, modes = U_new, J_new, modes_new
+        U, J, modes, X = U_new, J_new, modes_new, X_new
         if same:       # the QP's solution rolls out to its own modes: a fixed point
-            last = s
             break
     final = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=True,
                       terminal_soft=terminal is not None)
     qp_solves += 1
     qp_it += final.qp_iterations
-    if not final.ok:
-        if last is None:
-            last = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
-                             terminal_soft=terminal is not None)
-            qp_solves += 1
-        final = last
-        if final.ok:
-            final.status = "uncertified"
+    if not final.ok:    # keep the accepted inputs and their rollout, with the modes' tube
+        fixed = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
+                          terminal_soft=terminal is not None)
+        qp_solves += 1
+        if fixed.ok:
+            fixed.x_bar, fixed.u_bar, fixed.cost, fixed.status = X, U, J, "uncertified"
+        final = fixed
     final.mode_iterations = len(steps)
     final.qp_solves, final.qp_iterations = qp_solves, qp_it
     final.info.update(iterations=len(steps), rollout_cost=J, rollout_costs=costs, line_search=steps)
