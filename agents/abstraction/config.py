@@ -125,17 +125,15 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     # highway-env parking (issue 8): the best setting measured; 16/40 episodes over 20 seeds
     # (README, "Simulators nobody here wrote": control near the spot fails, not the plan).
     # 12 neurons: with 25 the A* plan ran out of its budget (58k cells); speed weighted low.
-    # No obstacle guards: with them the car stops short of the parked cars more often but
-    # parks less (8/40 vs 16/40 over 20 seeds; README).
     "parking": {
         "default": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
                                q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
                                train_options={"epochs": 400, "batch_size": 64},
-                               reinit="always", tighten="safety", guard_obstacles=False),
+                               reinit="always", tighten="safety"),
         "quick": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
                              q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
                              train_options={"epochs": 200, "batch_size": 64},
-                             reinit="always", tighten="safety", guard_obstacles=False),
+                             reinit="always", tighten="safety"),
     },
     # dm_control swing-up (issue 8): the receding-horizon MPC (20 steps) never pumps energy, so
     # the nominal is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then

@@ -60,16 +60,10 @@ mode's tightened polytope, and the last predicted state in a mode too (the calle
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
-(status "short_horizon"), else "infeasible" (the controller then falls back).  ``guards``
-(optional, the agent's obstacle faces): half-spaces per mode kept, tightened, in the iteration's
-QPs too, so its inputs do not run through an obstacle the final cell-constrained QP would then
-have to avoid; a rollout step in a disallowed cell then keeps the last allowed mode for the rest
-of the horizon (``rollout_modes``).  Shortcut (same
+(status "short_horizon"), else "infeasible" (the controller then falls back).  Shortcut (same
 result, one QP): the final QP of the initial modes is solved first; when none of the rows the
 iteration's QP lacks is active at its solution and its rollout keeps the modes, it is what the
-iteration would return (see ``solve_sequence``; with ``guards`` it may differ from it -- a guard
-face that is not a facet of its cell is tightened in the iteration only -- but it is still a
-solution of the final, cell-constrained QP).
+iteration would return (see ``solve_sequence``).
 """
 from __future__ import annotations
 
