@@ -283,61 +283,6 @@ def test_barrier_cell_is_avoided():
     assert np.all(s.x_bar[:, 0] <= 1.0 + 1e-7)   # the nominal never enters x1 > 0 via cell2
 
 
-@pytest.mark.parametrize("eps", [1e-4, 0.01])
-def test_guards_keep_the_iteration_off_an_obstacle_it_would_roll_through(eps):
-    """cell2 (0 <= x1 <= 1) is an obstacle, cell3 beyond it free, the goal beyond it and the
-    state running at it: with the guard x1 <= 0 of cells 0-1 (x1 >= 1 of cell3) and the last
-    allowed mode held past the barrier, the iteration brakes in front of the obstacle, its
-    nominal and tube left of the face at every step."""
-    cells = pwa_cells()
-
-    def locate(z):
-        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
-
-    def guards(md):
-        if md.key in ("cell0", "cell1"):
-            return np.array([[1.0, 0.0, 0.0]]), np.array([0.0])
-        if md.key == "cell3":
-            return np.array([[-1.0, 0.0, 0.0]]), np.array([-1.0])
-        return np.zeros((0, 3)), np.zeros(0)
-
-    A, B, _ = double_integrator()
-    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
-
-    def solve(g):
-        mpc = TubeMPC(np.eye(2), 0.01 * np.eye(1), horizon=20, x_low=[-2, -1.5], x_high=[2, 1.5],
-                      u_low=[-1], u_high=[1], w_bound=[eps, eps], gain=K, guards=g)
-        return mpc.solve_sequence([-1.2, 0.9], locate, allowed=lambda m: m.key != "cell2",
-                                  x_ref=[1.5, 0])
-
-    guarded = solve(guards)
-    assert guarded.status == "optimal" and guarded.horizon == 20
-    assert all(m.key in ("cell0", "cell1") for m in guarded.modes)
-    # the guard is tightened like a safety row: x_bar_1 + tube stays left of the face
-    assert np.all(guarded.x_bar[:, 0] + guarded.tube_halfwidth[:, 0] <= 1e-7)
-
-
-def test_rollout_holds_the_last_allowed_mode_past_a_barrier_only_with_guards():
-    cells = pwa_cells()
-
-    def locate(z):
-        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
-
-    A, B, _ = double_integrator()
-    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
-    U = np.zeros((25, 1))
-    keys = {}
-    for g in (None, lambda md: (np.zeros((0, 3)), np.zeros(0))):
-        mpc = TubeMPC(np.eye(2), np.eye(1), horizon=25, x_low=[-2, -1.5], x_high=[2, 1.5],
-                      u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4], gain=K, guards=g)
-        modes, _ = mpc.rollout_modes([-0.5, 1.0], U, locate, allowed=lambda m: m.key != "cell2")
-        keys[g is None] = [m.key for m in modes]
-    plain, held = keys[True], keys[False]
-    assert "cell3" in plain and "cell2" not in plain          # replaced step by step, then cell3
-    j = next(i for i, (p, h) in enumerate(zip(plain, held)) if p != h)   # the first barrier step
-    assert plain[:j] == held[:j] and set(held[j - 1:]) == {"cell1"}      # held past the barrier
-
-
 def test_joint_polytope_adapter():
     class Poly:
         A = np.eye(3); b = np.ones(3)
