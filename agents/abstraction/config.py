@@ -50,7 +50,6 @@ class AgentConfig:
     trajectory_iterations: int = 30     # QPs of the sequential-QP line search
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
-    guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
 
     def to_dict(self) -> dict:
         d = asdict(self)

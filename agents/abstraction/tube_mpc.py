@@ -234,8 +234,7 @@ class TubeMPC:
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
-                 guards: Callable | None = None):
+                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -280,12 +279,6 @@ class TubeMPC:
         # tighten_inputs=False: the input box binds the nominal inputs only (sound when the
         # nominal restarts at the measured state each step: only u_bar_0 is applied, untightened)
         self.tighten_inputs = bool(tighten_inputs)
-        # guards(mode) -> (H, h): half-spaces H [x; u] <= h holding on the mode's cell, kept (and
-        # tightened by the tube) in the QPs without cell constraints too -- the mode-sequence
-        # iteration. The agent passes, per obstacle the cell is outside of by a single face, that
-        # face: the iteration's inputs then steer clear of the obstacles along their rollout.
-        self.guards = guards
-        self._guards: dict = {}    # mode key -> guard block (Hx, Hu, h, C)
         self._Z: dict = {}
         self._gains: dict = {}     # mode key -> K (callable gain)
         self._maps: dict = {}      # mode key -> (A, B, c)
@@ -327,17 +320,6 @@ class TubeMPC:
             if self.tighten_rows is not None:
                 C = C * np.asarray(self.tighten_rows(mode), bool)[:, None]
             blk = self._blocks[k] = (Hx, Hu, h, C)
-        return blk
-
-    def _guard_block(self, mode, i, K):
-        """(Hx, Hu, h, C) of a mode's ``guards`` (all tightened; cached per mode key)."""
-        k = mode_key(mode)
-        blk = self._guards.get(k)
-        if blk is None:
-            H, h = self.guards(mode)
-            H, h = np.asarray(H, float).reshape(-1, self.n + self.m), np.asarray(h, float).ravel()
-            Hx, Hu = H[:, :self.n], H[:, self.n:]
-            blk = self._guards[k] = (Hx, Hu, h, Hx - Hu @ K)
         return blk
 
     def fixed_tube(self, mode):
@@ -439,8 +421,6 @@ class TubeMPC:
             K = Ks[min(i, Nt - 1)]
             if not last and cell_constraints:
                 blocks.append((*self._cell_block(modes[i], i, Ks[i]), i, 0))
-            elif not last and self.guards is not None:
-                blocks.append((*self._guard_block(modes[i], i, Ks[i]), i, 3))
             if i > 0:
                 blocks.append((*dom, i, 1))
             if last and terminal is not None:
@@ -794,20 +774,14 @@ class TubeMPC:
     # ------------------------------------------------------------ mode-sequence iteration
     def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
                       fallback_mode=None):
-        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode.
-
-        A disallowed or unknown mode is replaced by the previous step's mode; with ``guards``, from
-        the first such step on the previous mode is kept, so the next QP's guards are those of the
-        last allowed cell (the later cells' guards would belong to the far side of the obstacle
-        the rollout went through, and contradict them)."""
+        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode."""
         x = np.asarray(x0, float)
         modes, xs = [], [x]
-        prev, hold = fallback_mode, False
+        prev = fallback_mode
         for u in np.asarray(u_seq, float):
             z = np.concatenate([x, u])
-            md = None if hold else locate(z)
+            md = locate(z)
             if md is None or (allowed is not None and not allowed(md)):
-                hold = self.guards is not None and prev is not None
                 md = prev
             if md is None:
                 return None, None
