@@ -366,7 +366,7 @@ class AbstractionAgent:
 
     def _reference(self, x):
         """(x_ref, u_ref) for the measured state x (module docstring, "Tracking")."""
-        if self.config.tracking == "target" or len(self._route) <= 1:
+        if self.config.tracking in ("target", "trajectory") or len(self._route) <= 1:
             return self.x_goal, self.u_ref
         z = np.concatenate([x, self.u_ref])
         sig = self._signature(self.complex.bits_at(np.clip(z, self.complex.lower, self.complex.upper)))
