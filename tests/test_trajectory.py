@@ -74,7 +74,7 @@ def test_the_trajectory_swings_up_through_its_own_cells(swing):
         np.testing.assert_allclose(s.x_bar[i + 1], md.A @ s.x_bar[i] + md.B @ s.u_bar[i] + md.c,
                                    atol=1e-9)
     # its inputs rolled out through the model give back the same modes and the reported cost
-    J, modes, states = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
+    J, modes, states, violation = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
     assert [m.key for m in modes] == [m.key for m in s.modes]
     np.testing.assert_allclose(states, s.x_bar, atol=1e-9)
     assert J == pytest.approx(s.cost, rel=1e-6)
@@ -82,7 +82,7 @@ def test_the_trajectory_swings_up_through_its_own_cells(swing):
 
 def test_every_accepted_step_lowers_the_rollout_cost(swing):
     mpc, s = swing
-    J0, _, _ = rollout_cost(mpc, np.zeros(2), np.zeros((80, 1)), locate, None, GOAL, np.zeros(1))
+    J0, _, _, _ = rollout_cost(mpc, np.zeros(2), np.zeros((80, 1)), locate, None, GOAL, np.zeros(1))
     costs = s.info["rollout_costs"]
     assert costs[0] == pytest.approx(J0) and len(costs) == s.info["iterations"] + 1 >= 2
     assert np.all(np.diff(costs) < 0)
@@ -101,10 +101,32 @@ def test_infeasible_tightening_keeps_the_rollout_as_uncertified():
     mpc = make_mpc(tighten_all=True)
     s = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0])
     assert s.status == "uncertified" and s.ok
-    J, modes, states = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
+    J, modes, states, violation = rollout_cost(mpc, np.zeros(2), s.u_bar, locate, None, GOAL, np.zeros(1))
     np.testing.assert_allclose(states, s.x_bar, atol=1e-12)
-    assert [m.key for m in modes] == [m.key for m in s.modes] and J == s.cost
+    assert [m.key for m in modes] == [m.key for m in s.modes] and J == s.cost and violation == 0
     assert s.tube_halfwidth.shape == s.x_bar.shape
+
+
+def test_a_trajectory_never_enters_a_barrier_cell():
+    """The cells above 2.5 rad are barriers, the goal (upright) inside them. From hanging the
+    optimised swing stops short of them, every step in an allowed cell; from a start whose
+    inputs already run into them (3 rad/s, pushing on) the sequential QP, whose QPs carry no
+    barrier rows, cannot get out, and the result says "infeasible" instead of returning it."""
+    mpc = make_mpc()
+    barrier = {md.key for md in CELLS if md.h[0] > 2.5 + 1e-9}     # theta upper edge > 2.5 rad
+
+    def allowed(md):
+        return md.key not in barrier
+
+    s = optimise_trajectory(mpc, np.zeros(2), locate, allowed, x_ref=GOAL, u_ref=[0.0])
+    assert s.ok and s.x_bar[:, 0].max() > 1.5                     # it still swings
+    for i in range(s.horizon):
+        md = locate(np.concatenate([s.x_bar[i], s.u_bar[i]]))
+        assert md is not None and allowed(md) and allowed(s.modes[i])
+    x0, U0 = np.array([2.0, 3.0]), np.full((80, 1), 0.9)
+    assert rollout_cost(mpc, x0, U0, locate, allowed, GOAL, np.zeros(1))[3] > 0
+    stuck = optimise_trajectory(mpc, x0, locate, allowed, x_ref=GOAL, u_ref=[0.0], u_init=U0)
+    assert stuck.status == "infeasible" and not stuck.ok
 
 
 def _track(tracker, x0, solution=None, kick_at=None, kick=None, steps=80, seed=0):

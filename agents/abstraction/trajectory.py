@@ -23,7 +23,8 @@ no longer change, when no step lowers J, or after ``max_iter`` QPs.  A final QP 
 every step to its mode's cell (tightened as the agent's ``tighten`` says) and the tube, as
 ``solve_sequence``'s final solve does; if the tightening makes it infeasible, the accepted
 inputs and their rollout are kept (status "uncertified": consistent with the model, but pairs
-near a cell face are not kept a tube-width inside).
+near a cell face are not kept a tube-width inside) -- unless that rollout passes a barrier cell or
+leaves the domain (status "infeasible": never returned as a trajectory).
 
 **Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
 measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
@@ -44,8 +45,9 @@ __all__ = ["rollout_cost", "optimise_trajectory", "TrajectoryTracker"]
 
 
 def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
-    """(J, modes, states) of the inputs U rolled through the piecewise model from x0 (module
-    docstring); states is (len(U) + 1, n).
+    """(J, modes, states, violation) of the inputs U rolled through the piecewise model from x0
+    (module docstring); states is (len(U) + 1, n); violation > 0 when a step is in a disallowed
+    cell or a predicted state outside the domain.
 
     J is the cost (33) of the rollout plus ``mpc.soft_weight`` times the total distance of the
     predicted states outside the domain box and the number of steps in disallowed cells, plus
@@ -57,10 +59,12 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
     for i, u in enumerate(np.asarray(U, float)):
         md = locate(np.concatenate([x, u]))
         if md is None or (allowed is not None and not allowed(md)):
+            # as TubeMPC.rollout_modes: the previous mode stands in, so the final QP keeps the
+            # step in an allowed cell (or fails); the step is penalised
             penalty += 1.0
-            md = md if md is not None else (modes[-1] if modes else None)
-            if md is None:
-                return np.inf, None, None
+            if not modes:
+                return np.inf, None, None, np.inf
+            md = modes[-1]
         A, B, c = mpc._map(md)
         x = A @ x + B @ u + c
         modes.append(md)
@@ -68,10 +72,11 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
         d, du = x - x_ref, u - u_ref
         J += d @ ((mpc.P if i == N - 1 else mpc.Q) @ d) + du @ (mpc.R @ du)
         penalty += np.maximum(x - mpc.x_high, 0).sum() + np.maximum(mpc.x_low - x, 0).sum()
+    violation = penalty
     if terminal is not None and not terminal.joint:
         slack = max(0.0, float(np.max(terminal.H @ x - terminal.h)))
         penalty += slack + slack ** 2
-    return float(J + mpc.soft_weight * penalty), modes, np.array(states)
+    return float(J + mpc.soft_weight * penalty), modes, np.array(states), float(violation)
 
 
 def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
@@ -91,9 +96,9 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     if len(U) < N:
         U = np.vstack([U, np.tile(U[-1], (N - len(U), 1))])
     U = np.clip(U[:N], mpc.u_low, mpc.u_high)
-    J, modes, X = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
+    J, modes, X, bad = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
     if modes is None:
-        return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
+        return MPCSolution("infeasible", None, None, [], N, qp_status="no allowed mode at x0",
                            solve_time=time.perf_counter() - t_start)
     steps, costs, qp_solves, qp_it = [], [J], 0, 0
     for _ in range(max_iter):
@@ -106,8 +111,8 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
         a, accepted = 1.0, False
         for _ in range(max_halvings + 1):
             U_new = U + a * (s.u_bar - U)
-            J_new, modes_new, X_new = rollout_cost(mpc, x0, U_new, locate, allowed, x_ref, u_ref,
-                                                   terminal)
+            J_new, modes_new, X_new, bad_new = rollout_cost(mpc, x0, U_new, locate, allowed,
+                                                            x_ref, u_ref, terminal)
             if J_new < J:
                 accepted = True
                 break
@@ -117,7 +122,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
         steps.append(a)
         costs.append(J_new)
         same = a == 1.0 and [mode_key(p) for p in modes_new] == [mode_key(p) for p in modes]
-        U, J, modes, X = U_new, J_new, modes_new, X_new
+        U, J, modes, X, bad = U_new, J_new, modes_new, X_new, bad_new
         if same:       # the QP's solution rolls out to its own modes: a fixed point
             break
     final = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=True,
@@ -128,8 +133,9 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
         fixed = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
                           terminal_soft=terminal is not None)
         qp_solves += 1
-        if fixed.ok:
-            fixed.x_bar, fixed.u_bar, fixed.cost, fixed.status = X, U, J, "uncertified"
+        if fixed.ok:    # a rollout through a barrier cell or out of the domain is no trajectory
+            fixed.x_bar, fixed.u_bar, fixed.cost = X, U, J
+            fixed.status = "uncertified" if bad == 0 else "infeasible"
         final = fixed
     final.mode_iterations = len(steps)
     final.qp_solves, final.qp_iterations = qp_solves, qp_it
