@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from agents.abstraction.minimax import robust_gain
-from agents.abstraction.trajectory import TrajectoryTracker, optimise_trajectory, rollout_cost
+from agents.abstraction.trajectory import (TrajectoryTracker, optimise_multistart, optimise_trajectory,
+                                           rollout_cost, sampled_starts)
 from agents.abstraction.tube_mpc import TubeMPC
 from tests._control_fixtures import Mode, box
 
@@ -36,7 +37,7 @@ def locate(z):
     return None
 
 
-def make_mpc(horizon=80, tighten_all=False):
+def make_mpc(horizon=80, tighten_all=False, tube="stagewise"):
     Q = np.diag([1 / 7.85 ** 2, 0.01 / 400])
 
     def gain(md):
@@ -48,7 +49,7 @@ def make_mpc(horizon=80, tighten_all=False):
     return TubeMPC(Q, 2.5e-3 * np.eye(1), horizon=horizon, x_low=[-np.pi, -10],
                    x_high=[1.5 * np.pi, 10], u_low=[-0.9], u_high=[0.9], w_bound=[1e-4, 1e-4],
                    gain=gain, P=1e4 * Q, tighten_rows=None if tighten_all else tighten,
-                   tighten_inputs=False)
+                   tighten_inputs=False, tube=tube)
 
 
 def step(x, u):
@@ -160,3 +161,43 @@ def test_tracker_reoptimises_after_a_kick_out_of_the_tube():
     assert in_tube[20] is False and tracker.reoptimisations >= 1
     assert all(in_tube[21:])
     assert abs(x[0] - np.pi) < 0.1 and abs(x[1]) < 1.0
+
+
+def test_sampled_starts_are_the_best_piecewise_constant_rollouts_and_reproducible():
+    mpc = make_mpc(horizon=40)
+    kw = dict(samples=60, pieces=3, keep=5)
+    starts = sampled_starts(mpc, np.zeros(2), locate, None, GOAL, [0.0], rng=np.random.default_rng(3), **kw)
+    again = sampled_starts(mpc, np.zeros(2), locate, None, GOAL, [0.0], rng=np.random.default_rng(3), **kw)
+    assert len(starts) == 5 and all(np.array_equal(a, b) for a, b in zip(starts, again))
+    costs = [rollout_cost(mpc, np.zeros(2), U, locate, None, GOAL, np.zeros(1))[0] for U in starts]
+    assert costs == sorted(costs)
+    for U in starts:
+        assert U.shape == (40, 1) and len(np.unique(U)) <= 3
+        assert np.all(U >= -0.9 - 1e-12) and np.all(U <= 0.9 + 1e-12)
+    # the 60 sampled costs: the kept five are the five lowest
+    rng = np.random.default_rng(3)
+    everything = sampled_starts(mpc, np.zeros(2), locate, None, GOAL, [0.0], rng=rng,
+                                samples=60, pieces=3, keep=60)
+    all_costs = sorted(rollout_cost(mpc, np.zeros(2), U, locate, None, GOAL, np.zeros(1))[0]
+                       for U in everything)
+    np.testing.assert_allclose(costs, all_costs[:5])
+
+
+def test_multistart_returns_the_best_of_its_starts():
+    mpc = make_mpc(horizon=40)
+    single = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0])
+    multi = optimise_multistart(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0], samples=40,
+                                pieces=4, keep=3, rng=np.random.default_rng(0))
+    assert multi.info["starts"] == 4 and multi.ok
+    if single.status == multi.status:
+        assert multi.info["rollout_cost"] <= single.info["rollout_cost"] + 1e-9
+
+
+def test_one_step_tracker_reoptimises_every_step_until_the_last_ones():
+    """With the one-step tube the nominal is re-solved from the measured state at every step (its
+    tube holds one step only), until fewer than min_horizon steps are left."""
+    mpc = make_mpc(tube="one_step")
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], min_horizon=20)
+    x, in_tube, after = _track(tracker, np.zeros(2))
+    assert tracker.reoptimisations == 80 - 20 + 1
+    assert after is None and abs(x[0] - np.pi) < 0.15

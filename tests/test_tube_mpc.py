@@ -283,6 +283,80 @@ def test_barrier_cell_is_avoided():
     assert np.all(s.x_bar[:, 0] <= 1.0 + 1e-7)   # the nominal never enters x1 > 0 via cell2
 
 
+@pytest.mark.parametrize("eps", [1e-4, 0.01])
+def test_guards_keep_the_iteration_off_an_obstacle_it_would_roll_through(eps):
+    """cell2 (0 <= x1 <= 1) is an obstacle, cell3 beyond it free, the goal beyond it and the
+    state running at it: with the guard x1 <= 0 of cells 0-1 (x1 >= 1 of cell3) and the last
+    allowed mode held past the barrier, the iteration brakes in front of the obstacle, its
+    nominal and tube left of the face at every step."""
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    def guards(md):
+        if md.key in ("cell0", "cell1"):
+            return np.array([[1.0, 0.0, 0.0]]), np.array([0.0])
+        if md.key == "cell3":
+            return np.array([[-1.0, 0.0, 0.0]]), np.array([-1.0])
+        return np.zeros((0, 3)), np.zeros(0)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+
+    def solve(g):
+        mpc = TubeMPC(np.eye(2), 0.01 * np.eye(1), horizon=20, x_low=[-2, -1.5], x_high=[2, 1.5],
+                      u_low=[-1], u_high=[1], w_bound=[eps, eps], gain=K, guards=g)
+        return mpc.solve_sequence([-1.2, 0.9], locate, allowed=lambda m: m.key != "cell2",
+                                  x_ref=[1.5, 0])
+
+    guarded = solve(guards)
+    assert guarded.status == "optimal" and guarded.horizon == 20
+    assert all(m.key in ("cell0", "cell1") for m in guarded.modes)
+    # the guard is tightened like a safety row: x_bar_1 + tube stays left of the face
+    assert np.all(guarded.x_bar[:, 0] + guarded.tube_halfwidth[:, 0] <= 1e-7)
+
+
+def test_rollout_holds_the_last_allowed_mode_past_a_barrier_only_with_guards():
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    U = np.zeros((25, 1))
+    keys = {}
+    for g in (None, lambda md: (np.zeros((0, 3)), np.zeros(0))):
+        mpc = TubeMPC(np.eye(2), np.eye(1), horizon=25, x_low=[-2, -1.5], x_high=[2, 1.5],
+                      u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4], gain=K, guards=g)
+        modes, _ = mpc.rollout_modes([-0.5, 1.0], U, locate, allowed=lambda m: m.key != "cell2")
+        keys[g is None] = [m.key for m in modes]
+    plain, held = keys[True], keys[False]
+    assert "cell3" in plain and "cell2" not in plain          # replaced step by step, then cell3
+    j = next(i for i, (p, h) in enumerate(zip(plain, held)) if p != h)   # the first barrier step
+    assert plain[:j] == held[:j] and set(held[j - 1:]) == {"cell1"}      # held past the barrier
+
+
+def test_one_step_tube_tightens_by_w_at_every_step():
+    """tube="one_step": E_i = W for i >= 1 (the error of one step from a nominal re-solved at the
+    measured state): the cross-section is eps at every step, where the stage-wise one grows."""
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    eps = np.array([0.01, 0.02])
+    sols = {}
+    for tube in ("one_step", "stagewise"):
+        mpc = TubeMPC(np.eye(2), np.eye(1), horizon=12, x_low=[-2, -1.5], x_high=[2, 1.5],
+                      u_low=[-1], u_high=[1], w_bound=eps, gain=K, tube=tube)
+        sols[tube] = mpc.solve([0.5, 0.2], [Mode(A, B, np.zeros(2), *box([-2, -1.5, -1], [2, 1.5, 1]),
+                                                 "all")] * 12, x_ref=[1.9, 0])
+    one, stage = sols["one_step"], sols["stagewise"]
+    assert one.ok and stage.ok
+    np.testing.assert_allclose(one.tube_halfwidth[1:], np.tile(eps, (12, 1)))
+    assert np.all(stage.tube_halfwidth[-1] > eps + 1e-6)
+    assert np.all(one.x_bar[1:, 0] <= 2 - eps[0] + 1e-9)          # the domain wall tightened by eps
+
+
 def test_joint_polytope_adapter():
     class Poly:
         A = np.eye(3); b = np.ones(3)

@@ -94,6 +94,7 @@ class AbstractionAgent:
         self._controller = None
         self._tracker = None
         self.trajectory = None
+        self.seed = 0                   # learn's seed (seeds the sampled trajectory starts)
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
@@ -101,6 +102,7 @@ class AbstractionAgent:
         from .model import ReLUModel  # the only torch module: imported where it is needed
 
         cfg, task, timing = self.config, self.task, {}
+        self.seed = int(seed)
         t = time.perf_counter()
         X, U, Xn = self._collect(seed, progress)
         timing["data_s"] = time.perf_counter() - t
@@ -154,7 +156,7 @@ class AbstractionAgent:
             "disturbance_bound": disturbance.tolist(),
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
             "timing": timing, "plan": self._plan_summary(),
-            "trajectory": self._trajectory_summary(),
+            "trajectory": self._trajectory_summary(), "seed": self.seed,
         }
         return self
 
@@ -243,30 +245,51 @@ class AbstractionAgent:
         obstacle_groups = [np.asarray(self.complex.region_bits[i], int)
                            for i in range(1, 1 + len(task.obstacles))] if cfg.refine_regions else []
 
-        def tighten_rows(cell):
-            """Rows the tube tightens: domain walls (state walls only under "safety"); the face of
-            an obstacle the cell borders (the one bit that keeps it out of that obstacle); with
-            tighten="all" also the neuron facets. Faces between free cells (target faces, other
-            obstacle faces) are not tightened: the union of free cells is free, and tightening
-            them would forbid crossing."""
+        def obstacle_face_rows(cell):
+            """The face of each obstacle the cell borders (the one bit that keeps it out of that
+            obstacle; the row may carry another bit of the face's plane group)."""
             bits, pattern = np.asarray(cell.facet_bits), np.asarray(cell.pattern)
+            mask = np.zeros(bits.size, bool)
+            for group in obstacle_groups:
+                outside = group[pattern[group]]
+                if outside.size == 1:
+                    mask |= np.isin(bits, self.complex.flip_set(int(outside[0])))
+            return mask
+
+        def tighten_rows(cell):
+            """Rows the tube tightens: domain walls (state walls only under "safety"); the
+            obstacle faces the cell borders; with tighten="all" also the neuron facets. Faces
+            between free cells (target faces, other obstacle faces) are not tightened: the union
+            of free cells is free, and tightening them would forbid crossing."""
+            bits = np.asarray(cell.facet_bits)
             mask = bits < 0
             if cfg.tighten == "safety":     # input walls bind the nominal only (tighten_inputs=False)
                 mask &= np.abs(cell.polytope.A[:, :n]).sum(1) > 0
             if cfg.tighten == "all":
                 mask |= (bits >= 0) & (bits < n_neurons)
-            for group in obstacle_groups:
-                outside = group[pattern[group]]
-                if outside.size == 1:   # the face's row may carry another bit of its plane group
-                    mask |= np.isin(bits, self.complex.flip_set(int(outside[0])))
-            return mask
+            return mask | obstacle_face_rows(cell)
+
+        S_faces, s_faces = self._faces     # region bit b of z is [S_b z + s_b >= 0]
+
+        def obstacle_guards(cell):
+            """Per obstacle the cell is outside of by one face (its only bit set), that face as
+            the half-space -S_b z <= s_b: the guards of the mode-sequence iteration's QPs
+            (TubeMPC.guards)."""
+            pattern = np.asarray(cell.pattern)
+            faces = [int(group[pattern[group]][0]) - n_neurons for group in obstacle_groups
+                     if pattern[group].sum() == 1]
+            return -S_faces[faces], s_faces[faces]
+
+        guard = obstacle_guards if obstacle_groups and cfg.guard_obstacles else None
 
         self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
                            w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
-                           tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all")
+                           tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
+                           guards=guard)
         self._controller = HybridController(self.mpc, reinit=cfg.reinit)
-        self._tracker = self._build_tracker(gain, tighten_rows) if cfg.tracking == "trajectory" else None
+        self._tracker = self._build_tracker(gain, tighten_rows, guard) \
+            if cfg.tracking == "trajectory" else None
         self.heuristic = None
         if cfg.edge_cost == "geometric":
             dims = np.flatnonzero(q > 0.05 * q.max())
@@ -284,7 +307,7 @@ class AbstractionAgent:
         self._obstacle_bits = np.concatenate(obstacle_bits).astype(int) if obstacle_bits \
             else np.zeros(0, int)
 
-    def _build_tracker(self, gain, tighten_rows) -> TrajectoryTracker:
+    def _build_tracker(self, gain, tighten_rows, guards) -> TrajectoryTracker:
         """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.trajectory):
         horizon N_T, P_T = trajectory_terminal_factor x Q, the nominal's input box shrunk towards
         its centre by trajectory_input_margin (the rest is left to the error feedback)."""
@@ -298,9 +321,13 @@ class AbstractionAgent:
         mpc = TubeMPC(self.Q, self.R, horizon=cfg.trajectory_horizon, x_low=task.state_low,
                       x_high=task.state_high, u_low=mid - half, u_high=mid + half,
                       w_bound=self.epsilon, gain=gain, P=cfg.trajectory_terminal_factor * self.Q,
-                      tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all")
+                      tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
+                      guards=guards, tube=cfg.trajectory_tube)
+        sampling = dict(samples=cfg.trajectory_samples, pieces=cfg.trajectory_pieces,
+                        keep=cfg.trajectory_keep, seed=self.seed) if cfg.trajectory_samples else None
         return TrajectoryTracker(mpc, self._locate, self._allowed, self.x_goal, self.u_ref, lo, hi,
-                                 max_iter=cfg.trajectory_iterations, min_horizon=cfg.horizon)
+                                 max_iter=cfg.trajectory_iterations, min_horizon=cfg.horizon,
+                                 sampling=sampling)
 
     def _trajectory_summary(self) -> dict | None:
         s = self.trajectory
@@ -504,11 +531,12 @@ class AbstractionAgent:
         agent = cls(env, AgentConfig.from_dict(json.loads((d / "config.json").read_text())))
         agent.network = ReLUNetwork.load(d / "network.npz")
         agent.epsilon = np.load(d / "abstraction.npz")["epsilon"]
+        agent.report = json.loads((d / "report.json").read_text())
+        agent.seed = int(agent.report.get("seed", 0))
         agent._build_abstraction()
         plans = json.loads((d / "plan.json").read_text())
         agent.plan = Plan.from_dict(plans["plan"])
         agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
-        agent.report = json.loads((d / "report.json").read_text())
         loss = d / "loss.json"
         agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}
         agent._set_route(agent.active_plan)

@@ -48,8 +48,14 @@ class AgentConfig:
     trajectory_input_margin: float = 0.1    # fraction of the input range left to the feedback
     trajectory_terminal_factor: float = 1e4  # P_T = factor x Q at step N_T (no hard terminal set)
     trajectory_iterations: int = 30     # QPs of the sequential-QP line search
+    trajectory_tube: str = "stagewise"  # the nominal's tube: "stagewise" | "one_step" (re-solved
+                                        # every step; TubeMPC)
+    trajectory_samples: int = 0         # random piecewise-constant starts (0: u_ref held only)
+    trajectory_pieces: int = 5          # pieces of a sampled start
+    trajectory_keep: int = 4            # best sampled starts (by rollout cost) optimised
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
+    guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -86,6 +92,9 @@ _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=20, reinit="always",
 _LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety")
 _SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
                         q_weights=(1.0, 0.01), reinit="always", tighten="safety")
+_PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory_tube="one_step",
+                        q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, reinit="always",
+                        tighten="safety", gain_r=(0.01, 0.4))
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
@@ -121,18 +130,22 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
                              train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
-    # highway-env parking (issue 8): the best setting measured; 16/40 episodes over 20 seeds
-    # (README, "Simulators nobody here wrote": control near the spot fails, not the plan).
-    # 12 neurons: with 25 the A* plan ran out of its budget (58k cells); speed weighted low.
+    # highway-env parking (issue 8): 31/40 episodes over 20 seeds (README, "Simulators nobody
+    # here wrote"). The target-tracking MPC stops in front of the spot or drives into a parked
+    # car (16/40): the nominal is a 60-step (12 s) trajectory optimised from 500 sampled
+    # piecewise-constant starts (the wide arc into the spot is not a local improvement of the
+    # direct approach), re-solved at every step with a one-step tube (the stage-wise tube of the
+    # car's position outgrows the lot over 60 steps), obstacle faces guarding its QPs.
+    # 24 neurons: half the one-step error of 12 (the A* plan, unused by this tracking, exhausts
+    # its budget on about half the seeds); a 100x costlier input in the minimax game (the default
+    # gain turns a heading error into a 1.4 m/s speed tube within 5 steps).
     "parking": {
-        "default": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
-                               q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
+        "default": AgentConfig(samples=3000, hidden=(24,), target="delta", max_expansions=50000,
                                train_options={"epochs": 400, "batch_size": 64},
-                               reinit="always", tighten="safety"),
-        "quick": AgentConfig(samples=3000, hidden=(12,), target="delta", tracking="target",
-                             q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, max_expansions=50000,
+                               trajectory_samples=500, **_PARKING_CONTROL),
+        "quick": AgentConfig(samples=3000, hidden=(24,), target="delta", max_expansions=20000,
                              train_options={"epochs": 200, "batch_size": 64},
-                             reinit="always", tighten="safety"),
+                             trajectory_samples=200, **_PARKING_CONTROL),
     },
     # dm_control swing-up (issue 8): the receding-horizon MPC (20 steps) never pumps energy, so
     # the nominal is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then

@@ -127,7 +127,7 @@ class HybridController:
 
     @property
     def _fixed_Z(self):
-        if self.mpc.tube == "stagewise" or self.plan is None:
+        if self.mpc.tube in ("stagewise", "one_step") or self.plan is None:
             return None
         md = self.plan.modes[0] if self.plan.modes else None
         Z = self.mpc.fixed_tube(md) if md is not None and self.mpc._K is not None else None

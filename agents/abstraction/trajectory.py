@@ -26,11 +26,22 @@ inputs and their rollout are kept (status "uncertified": consistent with the mod
 near a cell face are not kept a tube-width inside) -- unless that rollout passes a barrier cell or
 leaves the domain (status "infeasible": never returned as a trajectory).
 
+**Starts** (``sampled_starts``, ``optimise_multistart``): the sequential QP is local; where the
+motion from u_ref held leads to the wrong local optimum (a car that must swing wide to turn into
+a parking spot stops in front of it), random piecewise-constant input sequences are rolled out,
+the best few by rollout cost are optimised too, and the best result is kept (certified first,
+then by rollout cost).  With the agent's obstacle ``guards`` (``TubeMPC.guards``) the QPs keep
+the nominal off the obstacles next to its rollout; a rollout through a barrier then keeps the
+last allowed mode, as ``TubeMPC.rollout_modes`` does.
+
 **Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
 measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
 of the trajectory is re-optimised from the measured state (shrinking horizon, warm-started with
-the remaining inputs).  When the trajectory is used up, ``step`` returns None and the agent's
-receding-horizon controller takes over (catch and hold the target).
+the remaining inputs; the sampled starts too if that gives no certified trajectory).  With
+``tube="one_step"`` (its margin holds for one step only) it is re-optimised at every step, as
+the receding-horizon controller re-solves.  When the trajectory is used up (fewer than
+``min_horizon`` steps left), ``step`` returns None and the agent's receding-horizon controller
+takes over (catch and hold the target).
 """
 from __future__ import annotations
 
@@ -41,7 +52,8 @@ import numpy as np
 from .controller import StepInfo
 from .tube_mpc import MPCSolution, Terminal, TubeMPC, mode_key
 
-__all__ = ["rollout_cost", "optimise_trajectory", "TrajectoryTracker"]
+__all__ = ["rollout_cost", "optimise_trajectory", "sampled_starts", "optimise_multistart",
+           "TrajectoryTracker"]
 
 
 def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
@@ -56,9 +68,11 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
     x, J, modes, penalty = np.asarray(x0, float), 0.0, [], 0.0
     states = [x]
     N = len(U)
+    hold = False
     for i, u in enumerate(np.asarray(U, float)):
-        md = locate(np.concatenate([x, u]))
-        if md is None or (allowed is not None and not allowed(md)):
+        md = None if hold else locate(np.concatenate([x, u]))
+        if hold or md is None or (allowed is not None and not allowed(md)):
+            hold = mpc.guards is not None
             # as TubeMPC.rollout_modes: the previous mode stands in, so the final QP keeps the
             # step in an allowed cell (or fails); the step is penalised
             penalty += 1.0
@@ -144,35 +158,83 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     return final
 
 
+def sampled_starts(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, *, samples: int, pieces: int,
+                   keep: int, rng, horizon: int | None = None) -> list:
+    """The ``keep`` best of ``samples`` random piecewise-constant input sequences (``pieces``
+    pieces, random switching steps, each piece uniform in the nominal input box), by rollout
+    cost (module docstring, "Starts")."""
+    N = mpc.N if horizon is None else int(horizon)
+    pieces = max(1, min(int(pieces), N))
+    x_ref, u_ref = mpc._refs(x_ref, u_ref)
+    scored = []
+    for _ in range(int(samples)):
+        cuts = np.sort(rng.choice(np.arange(1, N), pieces - 1, replace=False)) if pieces > 1 else np.zeros(0, int)
+        values = rng.uniform(mpc.u_low, mpc.u_high, (pieces, mpc.m))
+        U = np.repeat(values, np.diff(np.concatenate([[0], cuts, [N]])), axis=0)
+        scored.append((rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref)[0], U))
+    scored.sort(key=lambda c: c[0])
+    return [U for _, U in scored[:keep]]
+
+
+def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
+                        terminal: Terminal | None = None, u_inits=(None,),
+                        horizon: int | None = None, max_iter: int = 30, **sampling) -> MPCSolution:
+    """``optimise_trajectory`` from each of ``u_inits`` (None: u_ref held) and, with ``sampling``
+    (``sampled_starts``' samples/pieces/keep/rng), from the sampled starts; the best by (certified
+    first, then rollout cost).  ``info["starts"]``: how many were optimised."""
+    t_start = time.perf_counter()
+    inits = list(u_inits)
+    if sampling.get("samples"):
+        inits += sampled_starts(mpc, x0, locate, allowed, x_ref, u_ref, horizon=horizon, **sampling)
+    best = None
+    for U in inits:
+        s = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal, u_init=U,
+                                horizon=horizon, max_iter=max_iter)
+        rank = (not s.ok, s.status != "optimal", s.info.get("rollout_cost", np.inf))
+        if best is None or rank < best[0]:
+            best = (rank, s)
+    s = best[1]
+    s.info["starts"] = len(inits)
+    s.solve_time = time.perf_counter() - t_start
+    return s
+
+
 class TrajectoryTracker:
     """Track an optimised nominal trajectory (module docstring).
 
     mpc: the long-horizon TubeMPC (its horizon is N_T, its input box the nominal's, narrower than
     the saturation box ``u_low``/``u_high`` so the error feedback has room).  locate/allowed: as
     for ``TubeMPC.solve_sequence``.  min_horizon: re-optimise only while at least this many steps
-    are left (else hand over).  tube_tol: slack of the tube-exit test."""
+    are left (else hand over).  tube_tol: slack of the tube-exit test.  sampling: None, or
+    ``sampled_starts``' samples/pieces/keep and a ``seed`` (the generator is re-seeded at every
+    ``start``, so an episode is reproducible)."""
 
     def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
                  terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
-                 tube_tol: float = 1e-9):
+                 tube_tol: float = 1e-9, sampling: dict | None = None):
         self.mpc, self.locate, self.allowed = mpc, locate, allowed
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
         self.u_low, self.u_high = np.asarray(u_low, float), np.asarray(u_high, float)
         self.terminal, self.max_iter, self.min_horizon = terminal, max_iter, min_horizon
         self.tube_tol = tube_tol
+        self.sampling = dict(sampling or {})
+        self._seed = self.sampling.pop("seed", 0)
+        self._rng = np.random.default_rng(self._seed)
         self.solution: MPCSolution | None = None
         self.t, self._offset, self.reoptimisations = 0, 0, 0
         self.last_in_tube = None    # whether the last measured x lay in its step's tube
         self.last_x_pred = None     # the nominal the last step was predicted at
 
-    def optimise(self, x0, u_init=None, horizon=None) -> MPCSolution:
-        return optimise_trajectory(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
-                                   self.terminal, u_init=u_init, horizon=horizon,
-                                   max_iter=self.max_iter)
+    def optimise(self, x0, u_init=None, horizon=None, sample=True) -> MPCSolution:
+        sampling = dict(self.sampling, rng=self._rng) if sample and self.sampling.get("samples") else {}
+        return optimise_multistart(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
+                                   self.terminal, u_inits=(u_init,), horizon=horizon,
+                                   max_iter=self.max_iter, **sampling)
 
     def start(self, x0, u_init=None, solution: MPCSolution | None = None) -> MPCSolution:
         """Track from step 0 the given ``solution`` (made from x0), else one optimised from x0
         (warm start ``u_init``)."""
+        self._rng = np.random.default_rng(self._seed)
         self.solution = self.optimise(x0, u_init) if solution is None else solution
         self.t, self._offset, self.reoptimisations = 0, 0, 0
         self.last_in_tube, self.last_x_pred = None, None
@@ -194,8 +256,10 @@ class TrajectoryTracker:
         in_tube = bool(np.all(np.abs(x - s.x_bar[k]) <= s.tube_halfwidth[k] + self.tube_tol))
         self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
         reoptimised = False
-        if not in_tube and s.horizon - k >= self.min_horizon:
-            new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k)
+        if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
+            new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k, sample=False)
+            if new.status != "optimal" and self.sampling.get("samples"):
+                new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k)
             self.reoptimisations += 1
             reoptimised = True
             if new.ok:

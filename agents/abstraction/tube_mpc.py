@@ -16,6 +16,11 @@ Tube (error sets E_i, zonotopes with centre 0):
   valid for non-contractive A_K and per-mode gains.
 * ``tube="fixed"``: E_i = Z for all i, Z = (1 - a)^{-1} F_s the outer approximation of the minimal
   RPI set (Rakovic et al. 2005) of a common A_K with rho(A_K) < 1 (A_K^s W within a W).
+* ``tube="one_step"``: E_i = W for i >= 1: the error of one step of a nominal that is re-solved
+  from the measured state at every step (only its first input is applied, so the next real state
+  is x_bar_1 + w); the later steps keep the same margin instead of a growing one -- for long
+  horizons over which the stage-wise tube of a system with unstabilisable directions (a car's
+  position) outgrows the domain. It certifies the next step, not recursive feasibility.
 * ``tighten_rows(mode)`` (optional) says which rows of a mode's polytope are tightened; the others
   bind the nominal only. The agent uses it to tighten the safety rows (domain walls, obstacle and
   target faces) and leave the neuron facets untightened when the nominal restarts at the measured
@@ -60,10 +65,16 @@ mode's tightened polytope, and the last predicted state in a mode too (the calle
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
-(status "short_horizon"), else "infeasible" (the controller then falls back).  Shortcut (same
+(status "short_horizon"), else "infeasible" (the controller then falls back).  ``guards``
+(optional, the agent's obstacle faces): half-spaces per mode kept, tightened, in the iteration's
+QPs too, so its inputs do not run through an obstacle the final cell-constrained QP would then
+have to avoid; a rollout step in a disallowed cell then keeps the last allowed mode for the rest
+of the horizon (``rollout_modes``).  Shortcut (same
 result, one QP): the final QP of the initial modes is solved first; when none of the rows the
 iteration's QP lacks is active at its solution and its rollout keeps the modes, it is what the
-iteration would return (see ``solve_sequence``).
+iteration would return (see ``solve_sequence``; with ``guards`` it may differ from it -- a guard
+face that is not a facet of its cell is tightened in the iteration only -- but it is still a
+solution of the final, cell-constrained QP).
 """
 from __future__ import annotations
 
@@ -234,7 +245,8 @@ class TubeMPC:
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True):
+                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
+                 guards: Callable | None = None):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -264,7 +276,7 @@ class TubeMPC:
             if K is None or not np.all(np.isfinite(K)):
                 raise ValueError(f"gain must be an {m}x{n} matrix or a callable")
             self._gain_fn, self._K = None, K
-        if tube not in ("stagewise", "fixed", "auto"):
+        if tube not in ("stagewise", "fixed", "auto", "one_step"):
             raise ValueError(f"tube must be 'stagewise', 'fixed' or 'auto', got {tube!r}")
         if solver not in ("daqp", "osqp"):
             raise ValueError(f"solver must be 'daqp' or 'osqp', got {solver!r}")
@@ -279,6 +291,12 @@ class TubeMPC:
         # tighten_inputs=False: the input box binds the nominal inputs only (sound when the
         # nominal restarts at the measured state each step: only u_bar_0 is applied, untightened)
         self.tighten_inputs = bool(tighten_inputs)
+        # guards(mode) -> (H, h): half-spaces H [x; u] <= h holding on the mode's cell, kept (and
+        # tightened by the tube) in the QPs without cell constraints too -- the mode-sequence
+        # iteration. The agent passes, per obstacle the cell is outside of by a single face, that
+        # face: the iteration's inputs then steer clear of the obstacles along their rollout.
+        self.guards = guards
+        self._guards: dict = {}    # mode key -> guard block (Hx, Hu, h, C)
         self._Z: dict = {}
         self._gains: dict = {}     # mode key -> K (callable gain)
         self._maps: dict = {}      # mode key -> (A, B, c)
@@ -322,6 +340,17 @@ class TubeMPC:
             blk = self._blocks[k] = (Hx, Hu, h, C)
         return blk
 
+    def _guard_block(self, mode, i, K):
+        """(Hx, Hu, h, C) of a mode's ``guards`` (all tightened; cached per mode key)."""
+        k = mode_key(mode)
+        blk = self._guards.get(k)
+        if blk is None:
+            H, h = self.guards(mode)
+            H, h = np.asarray(H, float).reshape(-1, self.n + self.m), np.asarray(h, float).ravel()
+            Hx, Hu = H[:, :self.n], H[:, self.n:]
+            blk = self._guards[k] = (Hx, Hu, h, Hx - Hu @ K)
+        return blk
+
     def fixed_tube(self, mode):
         """mRPI outer approximation for the constant gain on ``mode`` (None if unavailable)."""
         if self._K is None:
@@ -334,7 +363,7 @@ class TubeMPC:
         return self._Z[k]
 
     def _use_fixed(self, modes):
-        if self.tube == "stagewise":
+        if self.tube in ("stagewise", "one_step"):
             return None
         Zs = [self.fixed_tube(md) for md in modes]
         if any(z is None for z in Zs):
@@ -376,7 +405,7 @@ class TubeMPC:
             d[i + 1] = A @ d[i] + c
             AK = A - B @ Ks[i]
             Phi[i + 1] = AK @ Phi[i]
-            Wg.append(np.hstack([AK @ Wg[i], W]))
+            Wg.append(W if self.tube == "one_step" else np.hstack([AK @ Wg[i], W]))
         # cost
         # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
         Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
@@ -421,6 +450,8 @@ class TubeMPC:
             K = Ks[min(i, Nt - 1)]
             if not last and cell_constraints:
                 blocks.append((*self._cell_block(modes[i], i, Ks[i]), i, 0))
+            elif not last and self.guards is not None:
+                blocks.append((*self._guard_block(modes[i], i, Ks[i]), i, 3))
             if i > 0:
                 blocks.append((*dom, i, 1))
             if last and terminal is not None:
@@ -774,14 +805,20 @@ class TubeMPC:
     # ------------------------------------------------------------ mode-sequence iteration
     def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
                       fallback_mode=None):
-        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode."""
+        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode.
+
+        A disallowed or unknown mode is replaced by the previous step's mode; with ``guards``, from
+        the first such step on the previous mode is kept, so the next QP's guards are those of the
+        last allowed cell (the later cells' guards would belong to the far side of the obstacle
+        the rollout went through, and contradict them)."""
         x = np.asarray(x0, float)
         modes, xs = [], [x]
-        prev = fallback_mode
+        prev, hold = fallback_mode, False
         for u in np.asarray(u_seq, float):
             z = np.concatenate([x, u])
-            md = locate(z)
+            md = None if hold else locate(z)
             if md is None or (allowed is not None and not allowed(md)):
+                hold = self.guards is not None and prev is not None
                 md = prev
             if md is None:
                 return None, None
