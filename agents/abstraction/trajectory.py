@@ -168,7 +168,8 @@ def sampled_starts(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, *, samples: 
     x_ref, u_ref = mpc._refs(x_ref, u_ref)
     scored = []
     for _ in range(int(samples)):
-        cuts = np.sort(rng.choice(np.arange(1, N), pieces - 1, replace=False)) if pieces > 1 else np.zeros(0, int)
+        cuts = np.sort(rng.choice(np.arange(1, N), pieces - 1, replace=False)) if pieces > 1 \
+            else np.zeros(0, int)
         values = rng.uniform(mpc.u_low, mpc.u_high, (pieces, mpc.m))
         U = np.repeat(values, np.diff(np.concatenate([[0], cuts, [N]])), axis=0)
         scored.append((rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref)[0], U))
@@ -225,8 +226,11 @@ class TrajectoryTracker:
         self.last_in_tube = None    # whether the last measured x lay in its step's tube
         self.last_x_pred = None     # the nominal the last step was predicted at
 
-    def optimise(self, x0, u_init=None, horizon=None, sample=True) -> MPCSolution:
-        sampling = dict(self.sampling, rng=self._rng) if sample and self.sampling.get("samples") else {}
+    def optimise(self, x0, u_init=None, horizon=None, sample: bool = True) -> MPCSolution:
+        """The trajectory from x0: from ``u_init`` (None: u_ref held) and, with ``sampling`` and
+        ``sample``, from the sampled starts too."""
+        sampling = dict(self.sampling, rng=self._rng) if sample and self.sampling.get("samples") \
+            else {}
         return optimise_multistart(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
                                    self.terminal, u_inits=(u_init,), horizon=horizon,
                                    max_iter=self.max_iter, **sampling)
