@@ -471,8 +471,8 @@ def _figures_reach(benchmark, seeds_out, out_dir, args):
         from agents.figures import plot_phase, plot_tube_time
 
         run = {"seed 0, episode 0 (optimised nominal, then the tube-MPC)": logs[0]}
-        target = getattr(agent.task.target, "low", None)
-        band = None if target is None else (agent.task.target.low[0], agent.task.target.high[0])
+        box = agent.task.target
+        band = (box.low[0], box.high[0]) if hasattr(box, "low") else None
         plot_tube_time(out_dir / "trajectory_tube.png", run, dt=agent.task.dt, name=names[0], target=band)
         plot_phase(out_dir / "trajectory_phase.png", run, names=names)
 

@@ -127,9 +127,9 @@ def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(
     rec = run_episode(env, agent, seed=3, initial_state=x0, success_kind="reach_and_hold")
     log = agent.episode_log()
     assert rec.success
-    if agent._tracker.reoptimisations == 0:
-        np.testing.assert_allclose([e["x_bar"] for e in log[:40]], s.x_bar[:40])
-        assert all(e["in_tube"] for e in log[:40])
+    assert agent._tracker.reoptimisations == 0       # the real state stayed in the tube
+    np.testing.assert_allclose([e["x_bar"] for e in log[:40]], s.x_bar[:40])
+    assert all(e["in_tube"] for e in log[:40])
     assert [e["nominal"] for e in log] == ["trajectory"] * 40 + ["mpc"] * (len(log) - 40)
     agent.save(tmp_path)
     again = AbstractionAgent.load(tmp_path, env)

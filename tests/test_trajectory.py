@@ -188,9 +188,14 @@ def test_multistart_returns_the_best_of_its_starts():
     single = optimise_trajectory(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0])
     multi = optimise_multistart(mpc, np.zeros(2), locate, x_ref=GOAL, u_ref=[0.0], samples=40,
                                 pieces=4, keep=3, rng=np.random.default_rng(0))
+    def rank(s):        # optimise_multistart's order: ok, certified, then rollout cost
+        return (not s.ok, s.status != "optimal")
+
     assert multi.info["starts"] == 4 and multi.ok
-    if single.status == multi.status:
-        assert multi.info["rollout_cost"] <= single.info["rollout_cost"] + 1e-9
+    # u_ref held (the single run) is one of its starts (cached QPs: equal costs to rounding)
+    assert rank(multi) <= rank(single)
+    if rank(multi) == rank(single):
+        assert multi.info["rollout_cost"] <= single.info["rollout_cost"] * (1 + 1e-9)
 
 
 def test_one_step_tracker_reoptimises_every_step_until_the_last_ones():

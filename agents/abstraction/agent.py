@@ -245,15 +245,20 @@ class AbstractionAgent:
         obstacle_groups = [np.asarray(self.complex.region_bits[i], int)
                            for i in range(1, 1 + len(task.obstacles))] if cfg.refine_regions else []
 
+        def single_faces(cell):
+            """Per obstacle the cell is outside of by one face only, that face's bit (the one bit
+            that keeps the cell out of the obstacle)."""
+            pattern = np.asarray(cell.pattern)
+            return [int(group[pattern[group]][0]) for group in obstacle_groups
+                    if pattern[group].sum() == 1]
+
         def obstacle_face_rows(cell):
-            """The face of each obstacle the cell borders (the one bit that keeps it out of that
-            obstacle; the row may carry another bit of the face's plane group)."""
-            bits, pattern = np.asarray(cell.facet_bits), np.asarray(cell.pattern)
+            """The cell's rows on those faces (a row may carry another bit of the face's plane
+            group)."""
+            bits = np.asarray(cell.facet_bits)
             mask = np.zeros(bits.size, bool)
-            for group in obstacle_groups:
-                outside = group[pattern[group]]
-                if outside.size == 1:
-                    mask |= np.isin(bits, self.complex.flip_set(int(outside[0])))
+            for b in single_faces(cell):
+                mask |= np.isin(bits, self.complex.flip_set(b))
             return mask
 
         def tighten_rows(cell):
@@ -272,12 +277,9 @@ class AbstractionAgent:
         S_faces, s_faces = self._faces     # region bit b of z is [S_b z + s_b >= 0]
 
         def obstacle_guards(cell):
-            """Per obstacle the cell is outside of by one face (its only bit set), that face as
-            the half-space -S_b z <= s_b: the guards of the mode-sequence iteration's QPs
-            (TubeMPC.guards)."""
-            pattern = np.asarray(cell.pattern)
-            faces = [int(group[pattern[group]][0]) - n_neurons for group in obstacle_groups
-                     if pattern[group].sum() == 1]
+            """Those faces as half-spaces -S_b z <= s_b: the guards of the mode-sequence
+            iteration's QPs (TubeMPC.guards)."""
+            faces = [b - n_neurons for b in single_faces(cell)]
             return -S_faces[faces], s_faces[faces]
 
         guard = obstacle_guards if obstacle_groups and cfg.guard_obstacles else None

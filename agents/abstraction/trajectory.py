@@ -65,32 +65,24 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
     predicted states outside the domain box and the number of steps in disallowed cells, plus
     the QP's exact penalty soft_weight (s + s^2) on the largest violation s of a state terminal
     set H x_N <= h."""
-    x, J, modes, penalty = np.asarray(x0, float), 0.0, [], 0.0
-    states = [x]
-    N = len(U)
-    hold = False
+    # a disallowed step keeps the previous mode (TubeMPC.rollout_modes), so the final QP keeps it
+    # in an allowed cell (or fails); the step is penalised
+    modes, states, replaced = mpc.rollout_modes(x0, U, locate, allowed, with_replaced=True)
+    if modes is None:
+        return np.inf, None, None, np.inf
+    J, penalty, N = 0.0, 0.0, len(U)
     for i, u in enumerate(np.asarray(U, float)):
-        md = None if hold else locate(np.concatenate([x, u]))
-        if hold or md is None or (allowed is not None and not allowed(md)):
-            hold = mpc.guards is not None
-            # as TubeMPC.rollout_modes: the previous mode stands in, so the final QP keeps the
-            # step in an allowed cell (or fails); the step is penalised
+        if replaced[i]:
             penalty += 1.0
-            if not modes:
-                return np.inf, None, None, np.inf
-            md = modes[-1]
-        A, B, c = mpc._map(md)
-        x = A @ x + B @ u + c
-        modes.append(md)
-        states.append(x)
+        x = states[i + 1]
         d, du = x - x_ref, u - u_ref
         J += d @ ((mpc.P if i == N - 1 else mpc.Q) @ d) + du @ (mpc.R @ du)
         penalty += np.maximum(x - mpc.x_high, 0).sum() + np.maximum(mpc.x_low - x, 0).sum()
     violation = penalty
     if terminal is not None and not terminal.joint:
-        slack = max(0.0, float(np.max(terminal.H @ x - terminal.h)))
+        slack = max(0.0, float(np.max(terminal.H @ states[-1] - terminal.h)))
         penalty += slack + slack ** 2
-    return float(J + mpc.soft_weight * penalty), modes, np.array(states), float(violation)
+    return float(J + mpc.soft_weight * penalty), modes, states, float(violation)
 
 
 def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,

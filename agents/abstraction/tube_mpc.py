@@ -277,7 +277,7 @@ class TubeMPC:
                 raise ValueError(f"gain must be an {m}x{n} matrix or a callable")
             self._gain_fn, self._K = None, K
         if tube not in ("stagewise", "fixed", "auto", "one_step"):
-            raise ValueError(f"tube must be 'stagewise', 'fixed' or 'auto', got {tube!r}")
+            raise ValueError(f"tube must be 'stagewise', 'fixed', 'auto' or 'one_step', got {tube!r}")
         if solver not in ("daqp", "osqp"):
             raise ValueError(f"solver must be 'daqp' or 'osqp', got {solver!r}")
         self.tube, self.solver = tube, solver
@@ -804,30 +804,34 @@ class TubeMPC:
 
     # ------------------------------------------------------------ mode-sequence iteration
     def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
-                      fallback_mode=None):
-        """Roll u_seq through the piecewise model; return (modes, states). None if step 0 has no mode.
+                      fallback_mode=None, with_replaced: bool = False):
+        """Roll u_seq through the piecewise model; return (modes, states), and with
+        ``with_replaced`` a per-step list of whether the step's mode was replaced. None(s) if
+        step 0 has no mode.
 
         A disallowed or unknown mode is replaced by the previous step's mode; with ``guards``, from
         the first such step on the previous mode is kept, so the next QP's guards are those of the
         last allowed cell (the later cells' guards would belong to the far side of the obstacle
         the rollout went through, and contradict them)."""
         x = np.asarray(x0, float)
-        modes, xs = [], [x]
+        modes, xs, replaced = [], [x], []
         prev, hold = fallback_mode, False
         for u in np.asarray(u_seq, float):
             z = np.concatenate([x, u])
             md = None if hold else locate(z)
-            if md is None or (allowed is not None and not allowed(md)):
+            swap = md is None or (allowed is not None and not allowed(md))
+            if swap:
                 hold = self.guards is not None and prev is not None
                 md = prev
             if md is None:
-                return None, None
+                return (None, None, None) if with_replaced else (None, None)
             A, B, c = self._map(md)
             x = A @ x + B @ u + c
             modes.append(md)
             xs.append(x)
+            replaced.append(swap)
             prev = md
-        return modes, np.array(xs)
+        return (modes, np.array(xs), replaced) if with_replaced else (modes, np.array(xs))
 
     def solve_sequence(self, x0, locate: Callable, allowed: Callable | None = None,
                        terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
