@@ -338,6 +338,30 @@ def test_rollout_holds_the_last_allowed_mode_past_a_barrier_only_with_guards():
     assert plain[:j] == held[:j] and set(held[j - 1:]) == {"cell1"}      # held past the barrier
 
 
+def test_guards_are_tightened_in_the_cell_constrained_qp_where_they_are_no_facet():
+    """The obstacle x1 >= 1 lies beyond an untightened facet x1 <= 1 - eps/2 of the cell (a
+    neuron facet between cell and obstacle): as a cell row the face is redundant, so the nominal
+    could stop eps/2 short of the obstacle with a tube of eps; as a guard it is kept a tube-width
+    off in the final, cell-constrained QP too."""
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    eps = 0.04
+    cell = Mode(A, B, np.zeros(2), *box([-2, -1.5, -1], [1 - eps / 2, 1.5, 1]), "cell")
+
+    def solve(guards):
+        mpc = TubeMPC(np.eye(2), 0.01 * np.eye(1), horizon=15, x_low=[-2, -1.5], x_high=[2, 1.5],
+                      u_low=[-1], u_high=[1], w_bound=[eps, eps], gain=K, tube="one_step",
+                      tighten_rows=lambda md: np.zeros(6, bool), guards=guards)
+        return mpc.solve([0.6, 0.5], [cell] * 15, x_ref=[1.5, 0])
+
+    plain = solve(None)
+    guarded = solve(lambda md: (np.array([[1.0, 0.0, 0.0]]), np.array([1.0])))
+    assert plain.status == guarded.status == "optimal"
+    # steps 1..N-1 (x_N is in no cell: only the domain and a terminal set bind it)
+    assert plain.x_bar[1:-1, 0].max() > 1 - eps + 1e-3      # the untightened facet binds: too close
+    assert np.all(guarded.x_bar[1:-1, 0] + guarded.tube_halfwidth[1:-1, 0] <= 1 + 1e-7)
+
+
 def test_one_step_tube_tightens_by_w_at_every_step():
     """tube="one_step": E_i = W for i >= 1 (the error of one step from a nominal re-solved at the
     measured state): the cross-section is eps at every step, where the stage-wise one grows."""

@@ -66,15 +66,15 @@ else some u with (x_bar_N, u) in the mode of the last step), so no predicted sta
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
 (status "short_horizon"), else "infeasible" (the controller then falls back).  ``guards``
-(optional, the agent's obstacle faces): half-spaces per mode kept, tightened, in the iteration's
-QPs too, so its inputs do not run through an obstacle the final cell-constrained QP would then
-have to avoid; a rollout step in a disallowed cell then keeps the last allowed mode for the rest
-of the horizon (``rollout_modes``).  Shortcut (same
-result, one QP): the final QP of the initial modes is solved first; when none of the rows the
-iteration's QP lacks is active at its solution and its rollout keeps the modes, it is what the
-iteration would return (see ``solve_sequence``; with ``guards`` it may differ from it -- a guard
-face that is not a facet of its cell is tightened in the iteration only -- but it is still a
-solution of the final, cell-constrained QP).
+(optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
+iteration's, so its inputs do not run through an obstacle the final cell-constrained QP would
+then have to avoid, and the cell-constrained ones, where a face is often not a facet of the cell
+(a neuron facet lies between the cell and the obstacle) and so would not be tightened as a cell
+row: the nominal could then pass within the tube's width of the obstacle; a rollout step in a
+disallowed cell then keeps the last allowed mode for the rest of the horizon
+(``rollout_modes``).  Shortcut (same result, one QP): the final QP of the initial modes is solved
+first; when none of the rows the iteration's QP lacks is active at its solution and its rollout
+keeps the modes, it is what the iteration would return (see ``solve_sequence``).
 """
 from __future__ import annotations
 
@@ -450,7 +450,7 @@ class TubeMPC:
             K = Ks[min(i, Nt - 1)]
             if not last and cell_constraints:
                 blocks.append((*self._cell_block(modes[i], i, Ks[i]), i, 0))
-            elif not last and self.guards is not None:
+            if not last and self.guards is not None:    # also where they are not cell facets
                 blocks.append((*self._guard_block(modes[i], i, Ks[i]), i, 3))
             if i > 0:
                 blocks.append((*dom, i, 1))
