@@ -21,11 +21,17 @@ target             the goal spot ("a", "b", 7) (centre (2, 14), heading pi/2) as
                    |x - 2| <= 0.5, |y - 14| <= 1.5, |heading - pi/2| <= 0.25, |speed| <= 1
 obstacles          the two parked cars in the neighbouring spots ("a", "b", 6) and ("a", "b", 8)
                    (centres (-2, 14), (6, 14)) and highway-env's walls, as boxes of ego *centres*
-                   (see :func:`centre_obstacles`): per heading slice (edges pi/2 -+ 0.3) the
-                   obstacle's bounding box grown by the ego footprint's largest half-extents over
-                   that slice - outside every box the ego's footprint cannot touch the obstacle.
+                   (see :func:`centre_obstacles`): per heading slice the obstacle's bounding
+                   box grown by the ego footprint's largest half-extents over that slice -
+                   outside every box the ego's footprint cannot touch the obstacle. Slice edges
+                   pi/2 - 0.9, - 0.6, - 0.3, + 0.3 (``HEADING_SLICES``): 0.3 rad slices over the
+                   turn into the spot, where the footprint's x-extent changes fastest (2.7 m at
+                   0.38 rad, 1.0 m at pi/2); below pi/2 - 0.9 it is within 0.2 m of its maximum
+                   anyway. With the two edges pi/2 -+ 0.3 alone the box of headings below
+                   pi/2 - 0.3 left the ego's centre a 0.6 m gap at the mouth of the spot (1.5 m
+                   now for headings in [pi/2 - 0.6, pi/2 - 0.3]).
                    The walls (y = +-21, x = +-35) lie outside the default domain (leaving the
-                   domain is a violation first), so the default task lists 6 boxes (2 cars x 3).
+                   domain is a violation first), so the default task lists 10 boxes (2 cars x 5).
                    Box k is grown by ``face_margin`` x (k + 1) (1 mm / 1 mrad steps) so that no
                    two boxes share a face plane (see "Distinct faces" below)
 reward             the na_envs reward (see :mod:`na_envs.base`) over (x, y, heading, speed)
@@ -95,7 +101,7 @@ DEFAULT_INITIAL_BOX = ((-5.0, 1.0, -0.1, 0.0), (-4.0, 2.0, 0.1, 0.0))
 GOAL_SPOT = ("a", "b", 7)
 PARKED_SPOTS = (("a", "b", 6), ("a", "b", 8))
 TARGET_TOLERANCE = (0.5, 1.5, 0.25, 1.0)
-HEADING_SLICES = (np.pi / 2 - 0.3, np.pi / 2 + 0.3)
+HEADING_SLICES = tuple(np.pi / 2 + d for d in (-0.9, -0.6, -0.3, 0.3))
 #: obstacle box k (over all obstacles and heading slices) is grown by FACE_MARGIN * (k + 1)
 FACE_MARGIN = 1e-3
 #: highway-env's parking lot walls (ParkingEnv._create_vehicles): (centre, heading, length, width)

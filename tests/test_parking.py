@@ -113,7 +113,7 @@ def test_task_data_matches_highway_env():
     for region in (task.target, task.initial_box):   # no obstacle box meets the target or starts
         corners = np.array(np.meshgrid(*zip(region.low, region.high))).reshape(4, -1).T
         assert not any(o.contains(c) for o in task.obstacles for c in corners)
-    assert len(task.obstacles) == 6 and all(o.dim == 4 for o in task.obstacles)
+    assert len(task.obstacles) == 10 and all(o.dim == 4 for o in task.obstacles)   # 2 cars x 5
 
 
 def test_no_two_region_boxes_share_a_face_plane_inside_the_domain():
@@ -128,7 +128,8 @@ def test_no_two_region_boxes_share_a_face_plane_inside_the_domain():
                     assert key not in faces, key
                     faces.add(key)
     tight = make(face_margin=0.0).unwrapped.task       # the mirror-image cars do share planes
-    assert tight.obstacles[1].low[1] == tight.obstacles[4].low[1]
+    half = len(tight.obstacles) // 2
+    assert tight.obstacles[1].low[1] == tight.obstacles[1 + half].low[1]
     with pytest.raises(ValueError, match="face_margin"):
         make(face_margin=-1.0)
 
@@ -157,6 +158,31 @@ def test_obstacle_boxes_are_conservative_and_not_vacuous():
     touching = np.array([touches_parked_car(env, x) for x in X])
     assert touching.any() and not np.any(touching & ~inside)   # touching => inside a box
     assert np.any(inside & ~touching)                          # the boxes are conservative
+
+
+def test_finer_heading_slices_are_less_conservative():
+    """The default slices subdivide the low-heading slice of the two edges pi/2 -+ 0.3: every box
+    lies in a coarse one (no margins), and at the mouth of the spot, turning in, fewer free
+    states are inside a box (both conservative)."""
+    from na_envs.task import Box
+
+    coarse_edges = (np.pi / 2 - 0.3, np.pi / 2 + 0.3)
+    fine = make(face_margin=0.0).unwrapped.task.obstacles
+    coarse = make(face_margin=0.0, heading_slices=coarse_edges).unwrapped.task.obstacles
+    assert len(fine) > len(coarse)
+    for b in fine:
+        assert any(np.all(b.low >= c.low - 1e-12) and np.all(b.high <= c.high + 1e-12) for c in coarse)
+    rng = np.random.default_rng(3)
+    env = make()
+    X = Box([0.0, 9.0, np.pi / 2 - 0.9, -1.0], [4.0, 12.0, np.pi / 2 - 0.3, 1.0]).sample(rng, 2000)
+    touching = np.array([touches_parked_car(env, x) for x in X])
+    spurious = {}
+    for name, edges in (("default", None), ("coarse", coarse_edges)):
+        task = (make() if edges is None else make(heading_slices=edges)).unwrapped.task
+        inside = np.array([any(o.contains(x) for o in task.obstacles) for x in X])
+        assert not np.any(touching & ~inside)
+        spurious[name] = int(np.sum(inside & ~touching))
+    assert spurious["default"] < spurious["coarse"], spurious
 
 
 # ------------------------------------------------------------------ physics
