@@ -185,7 +185,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
         "seed": seed, "report": report, "variants": runs,
         "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
         "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
-        "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else 0,
+        "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else None,
         "gains": {k: g.source for k, g in agent._gains.items()},
     }
     if seed == 0 and keep_agent:
@@ -216,10 +216,13 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     eps = [e for s in seeds_out for e in s.get("episodes", [])]
     logs = [l for s in seeds_out for l in s.get("logs", [])]
     failures = [{"seed": s["seed"], "reason": s["failed"]} for s in seeds_out if "failed" in s]
-    # a plan that did not reach a target cell: its episodes run (and fail); the reason is reported
-    failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**s["report"]["plan"]["exact"])}
-                 for s in seeds_out if "failed" not in s and s["report"]["plan"]["exact"]["status"] != "reached"]
     ok = [s for s in seeds_out if "failed" not in s]
+    # a plan that did not reach a target cell: its episodes run (and fail); the reason is reported
+    # (planner="none" makes no plan: nothing to report)
+    plans = [s["report"]["plan"] for s in ok]
+    on_plan = [s["plan_cells"] for s in ok if s["plan_cells"] is not None]
+    failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**p["exact"])}
+                 for s, p in zip(ok, plans) if p["exact"] is not None and p["exact"]["status"] != "reached"]
     timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "gains_s", "trajectory_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"].get(k, np.nan) for s in ok]))
               for k in timing_keys if any(k in s["report"]["timing"] for s in ok)}
@@ -239,12 +242,12 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
         "model_error_heldout": {"max": np.max([s["report"]["error_heldout"]["max"] for s in ok], 0).tolist()
                                 if ok else None},
         "cells": {"built": float(np.mean([s["cells_built"] for s in ok])) if ok else None,
-                  "on_plan": float(np.mean([s["plan_cells"] for s in ok])) if ok else None},
-        "plan": {"planner": ok[0]["report"]["plan"]["planner"] if ok else None,
-                 "cost": [(s["report"]["plan"]["bco"] or s["report"]["plan"]["exact"])["cost"] for s in ok],
-                 "exact_cost": [s["report"]["plan"]["exact"]["cost"] for s in ok],
-                 "bco_cost": [(s["report"]["plan"]["bco"] or {}).get("cost") for s in ok],
-                 "status": [s["report"]["plan"]["exact"]["status"] for s in ok]},
+                  "on_plan": float(np.mean(on_plan)) if on_plan else None},
+        "plan": {"planner": plans[0]["planner"] if ok else None,
+                 "cost": [(p["bco"] or p["exact"] or {}).get("cost") for p in plans],
+                 "exact_cost": [(p["exact"] or {}).get("cost") for p in plans],
+                 "bco_cost": [(p["bco"] or {}).get("cost") for p in plans],
+                 "status": [(p["exact"] or {}).get("status", "not planned") for p in plans]},
         "timing": {**timing,
                    "control_step_ms_median": rates.get("control_step_ms_median"),
                    "control_step_ms_p99": rates.get("control_step_ms_p99")},

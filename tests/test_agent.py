@@ -54,6 +54,15 @@ def test_config_round_trip_and_bad_keys():
         preset("pendulum", "huge")
 
 
+@pytest.mark.parametrize("bad, match", [(dict(tracking="waypoint"), "tracking 'waypoint'"),
+                                        (dict(planner="astar"), "planner 'astar'"),
+                                        (dict(planner="none", tracking="waypoints"), "waypoints")])
+def test_unknown_or_inconsistent_tracking_and_planner_raise(bad, match):
+    env = gymnasium.make("na_envs/InvertedPendulum-v0")
+    with pytest.raises(ValueError, match=match):
+        AbstractionAgent(env, preset("pendulum", "quick", **bad))
+
+
 @pytest.fixture(scope="module")
 def pendulum_agent(tmp_path_factory):
     env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=120)
@@ -116,10 +125,13 @@ def test_transition_qp_edge_cost_is_a_valid_weight(pendulum_agent):
 
 def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(tmp_path):
     """tracking="trajectory": the first N_T steps track the nominal optimised at learn time (from
-    the task's initial state), the tube-MPC takes over after; a saved agent acts the same."""
+    the task's initial state), the tube-MPC takes over after; a saved agent acts the same. With
+    planner="none" no cell path is made (this tracking uses none)."""
     env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=100)
-    cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=40)
+    cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=40, planner="none")
     agent = AbstractionAgent(env, cfg).learn(seed=0)
+    assert agent.plan is None and agent.report["plan"]["exact"] is None
+    assert "plan_s" in agent.report["timing"]
     s = agent.trajectory
     assert agent.report["trajectory"]["status"] == s.status and s.ok and s.horizon == 40
     x0 = np.asarray(env.unwrapped.task.initial_state, float)
@@ -133,6 +145,7 @@ def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(
     assert [e["nominal"] for e in log] == ["trajectory"] * 40 + ["mpc"] * (len(log) - 40)
     agent.save(tmp_path)
     again = AbstractionAgent.load(tmp_path, env)
+    assert again.plan is None
     np.testing.assert_array_equal(again.trajectory.u_bar, s.u_bar)
     rec2 = run_episode(env, again, seed=3, initial_state=x0, success_kind="reach_and_hold")
     np.testing.assert_allclose(rec2.actions, rec.actions, atol=1e-9)

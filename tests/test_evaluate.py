@@ -83,3 +83,15 @@ def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reas
     assert reasons[1] == "plan unreachable: every reachable cell explored"
     assert reasons[2].startswith("TargetInObstacleError")
     assert res["episodes"] == 3 and res["success_rate"] == pytest.approx(1 / 3)
+
+
+def test_no_plan_is_no_failure():
+    """planner="none" (tracking that follows no cell path): not a plan failure, status "not planned"."""
+    unplanned = _seed_out(1, "reached", "", True)
+    unplanned["report"]["plan"] = {"planner": "none", "exact": None, "bco": None}
+    unplanned["plan_cells"] = None
+    res = evaluate.summarise("parking", [unplanned, _seed_out(2, "budget exhausted", "no target", True)],
+                             "quick")
+    assert [f["seed"] for f in res["failures"]] == [2]
+    assert res["plan"]["status"] == ["not planned", "budget exhausted"]
+    assert res["plan"]["cost"] == [None, 1.0] and res["cells"]["on_plan"] == 3.0

@@ -10,7 +10,9 @@ Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
    disturbance box W = {|w_j| <= eps_j} of the tube (eq. 25: omega = model error + disturbance);
 4. **cells** -- a lazy ``CellComplex`` over D = X x U, refined by the target and obstacle faces;
 5. **labels** -- initial / target / barrier cells;
-6. **plan** -- exact shortest path (or BCO, Alg. 1) from the initial to a target cell;
+6. **plan** -- exact shortest path (or BCO, Alg. 1) from the initial to a target cell
+   (``planner="none"``: none, for the tracking modes that do not follow one, "target" and
+   "trajectory"; ``plan`` is then None);
 7. **control** -- ``HybridController``: tube-MPC over a mode sequence (every predicted step uses
    the affine map of its own cell and stays in it; barrier cells are never used) plus the per-cell
    minimax error gain, u = u_bar - K_e (x - x_bar) (eqs. 31, 45). Two schemes (``config``):
@@ -87,7 +89,15 @@ class AbstractionAgent:
     def __init__(self, env, config: AgentConfig | None = None):
         self.env = env
         self.task = env.unwrapped.task
-        self.config = config or AgentConfig()
+        self.config = cfg = config or AgentConfig()
+        if cfg.tracking not in ("waypoints", "target", "trajectory"):
+            raise ValueError(f"unknown tracking {cfg.tracking!r}; expected 'waypoints', 'target' "
+                             "or 'trajectory'")
+        if cfg.planner not in ("exact", "bco", "none"):
+            raise ValueError(f"unknown planner {cfg.planner!r}; expected 'exact', 'bco' or 'none'")
+        if cfg.planner == "none" and cfg.tracking == "waypoints":
+            raise ValueError("tracking='waypoints' follows the plan's free regions: it needs "
+                             "planner 'exact' or 'bco', not 'none'")
         self.report: dict = {}
         self.network: ReLUNetwork | None = None
         self._log: list = []
@@ -133,7 +143,7 @@ class AbstractionAgent:
         self._build_abstraction()
         timing["partition_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        self.plan = self._plan(self.labels.initial)
+        self.plan = None if cfg.planner == "none" else self._plan(self.labels.initial)
         self.bco = None
         if cfg.planner == "bco":
             self.bco = bco_plan(self.complex, self.labels.initial, self.labels.is_target,
@@ -361,7 +371,7 @@ class AbstractionAgent:
                              max_expansions=cfg.max_expansions, barrier_key=self.labels.barrier_key())
 
     @property
-    def active_plan(self) -> Plan:
+    def active_plan(self) -> Plan | None:
         return self.bco if self.bco is not None else self.plan
 
     def _plan_summary(self) -> dict:
@@ -518,7 +528,8 @@ class AbstractionAgent:
         np.savez(d / "abstraction.npz", epsilon=self.epsilon)
         (d / "config.json").write_text(self.config.to_json())
         (d / "plan.json").write_text(json.dumps({
-            "plan": self.plan.to_dict(), "bco": None if self.bco is None else self.bco.to_dict()}))
+            "plan": None if self.plan is None else self.plan.to_dict(),
+            "bco": None if self.bco is None else self.bco.to_dict()}))
         (d / "report.json").write_text(json.dumps(self.report, indent=2, default=float))
         (d / "loss.json").write_text(json.dumps(getattr(self, "loss_history", {})))
         s = self.trajectory
@@ -537,7 +548,7 @@ class AbstractionAgent:
         agent.seed = int(agent.report.get("seed", 0))
         agent._build_abstraction()
         plans = json.loads((d / "plan.json").read_text())
-        agent.plan = Plan.from_dict(plans["plan"])
+        agent.plan = None if plans["plan"] is None else Plan.from_dict(plans["plan"])
         agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
         loss = d / "loss.json"
         agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}

@@ -29,7 +29,8 @@ class AgentConfig:
     # abstraction
     refine_regions: bool = True         # cut cells along obstacle/target faces
     # planning
-    planner: str = "exact"              # "exact" (Dijkstra) | "bco" (Alg. 1)
+    planner: str = "exact"              # "exact" (Dijkstra) | "bco" (Alg. 1) | "none" (no cell
+                                        # path: for tracking "target"/"trajectory", which use none)
     n_max: int = 1
     edge_cost: str = "geometric"        # "geometric" | "qp" (transition-QP optimal value)
     max_expansions: int = 20000
@@ -130,20 +131,21 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
                              train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
-    # highway-env parking (issue 8): 31/40 episodes over 20 seeds (README, "Simulators nobody
+    # highway-env parking (issue 8): 40/40 episodes over 20 seeds (README, "Simulators nobody
     # here wrote"). The target-tracking MPC stops in front of the spot or drives into a parked
     # car (16/40): the nominal is a 60-step (12 s) trajectory optimised from 500 sampled
     # piecewise-constant starts (the wide arc into the spot is not a local improvement of the
     # direct approach), re-solved at every step with a one-step tube (the stage-wise tube of the
     # car's position outgrows the lot over 60 steps), obstacle faces guarding its QPs.
-    # 24 neurons: half the one-step error of 12 (the A* plan, unused by this tracking, exhausts
-    # its budget on about half the seeds); a 100x costlier input in the minimax game (the default
-    # gain turns a heading error into a 1.4 m/s speed tube within 5 steps).
+    # No cell path (planner="none"): the trajectory follows none, and the A* search exhausts its
+    # budget at 24 neurons and 10 obstacle boxes. 24 neurons: half the one-step error of 12; a
+    # 100x costlier input in the minimax game (the default gain turns a heading error into a
+    # 1.4 m/s speed tube within 5 steps).
     "parking": {
-        "default": AgentConfig(samples=3000, hidden=(24,), target="delta", max_expansions=50000,
+        "default": AgentConfig(samples=3000, hidden=(24,), target="delta", planner="none",
                                train_options={"epochs": 400, "batch_size": 64},
                                trajectory_samples=500, **_PARKING_CONTROL),
-        "quick": AgentConfig(samples=3000, hidden=(24,), target="delta", max_expansions=20000,
+        "quick": AgentConfig(samples=3000, hidden=(24,), target="delta", planner="none",
                              train_options={"epochs": 200, "batch_size": 64},
                              trajectory_samples=200, **_PARKING_CONTROL),
     },
