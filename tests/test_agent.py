@@ -149,3 +149,32 @@ def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(
     np.testing.assert_array_equal(again.trajectory.u_bar, s.u_bar)
     rec2 = run_episode(env, again, seed=3, initial_state=x0, success_kind="reach_and_hold")
     np.testing.assert_allclose(rec2.actions, rec.actions, atol=1e-9)
+
+
+def test_trajectory_restart_replaces_a_nominal_that_runs_out_outside_the_target():
+    """trajectory_restart: a 20-step nominal ends short of the 45-degree target (the pendulum
+    needs longer); with the restart a new trajectory is optimised from the state whenever the
+    current one has fewer than ``horizon`` steps left outside the target, so the tube-MPC takes
+    over only in the target; without it the tube-MPC takes over when the nominal is used up."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=100)
+    task = env.unwrapped.task
+    x0 = np.asarray(task.initial_state, float)
+    runs = {}
+    for restart in (False, True):
+        cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=20,
+                     trajectory_restart=restart, planner="none")
+        agent = AbstractionAgent(env, cfg).learn(seed=0)
+        rec = run_episode(env, agent, seed=3, initial_state=x0, success_kind="reach_and_hold")
+        runs[restart] = (agent.episode_log(), agent.restarts, rec)
+    plain, plain_restarts, _ = runs[False]
+    assert plain_restarts == 0 and not any(e["restarted"] for e in plain)
+    first = [e["nominal"] for e in plain].index("mpc")
+    assert first == 20 and not task.target.contains(np.asarray(plain[first]["x"]))
+    log, restarts, rec = runs[True]
+    steps = [i for i, e in enumerate(log) if e["restarted"]]
+    assert restarts == len(steps) >= 1 and steps[0] == 20 - cfg.horizon + 1
+    assert not any(task.target.contains(np.asarray(log[i]["x"])) for i in steps)
+    handover = [e["nominal"] for e in log].index("mpc") if any(e["nominal"] == "mpc" for e in log) \
+        else len(log)
+    assert handover > first and all(e["nominal"] == "trajectory" for e in log[:handover])
+    assert rec.success

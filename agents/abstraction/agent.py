@@ -32,14 +32,19 @@ state is in. "trajectory" (``agents.abstraction.trajectory``) optimises one long
 initial state (re-optimised from another start, warm-started), tracks it with the per-cell minimax
 gains, re-optimises when the state leaves its tube, and hands over to the tube-MPC above (target
 tracking) when it is used up: for motions a short horizon cannot see, like a torque-limited
-swing-up that must pump energy for hundreds of steps.
+swing-up that must pump energy for hundreds of steps. With ``trajectory_restart`` a nominal
+with fewer steps left than the tracker re-optimises over (``horizon``), while the state is still
+outside the target, is replaced by a new one optimised from the state (sampled starts included):
+the tube-MPC then takes over in the target only (parking: a car that has not made it into the
+spot when its 60 steps run out tries a new manoeuvre instead of the short-horizon MPC's).
 
 ``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
 that cell (model validity), the nominal state predicted for this step at the previous one
 (``x_pred``) and the nominal used now (``x_bar``), whether x lay in the predicted tube, the tube
 cross-section, QP status and saturation, and which nominal was tracked ("trajectory" along the
-optimised nominal of ``tracking="trajectory"``, else "mpc").
+optimised nominal of ``tracking="trajectory"``, else "mpc") and whether a new trajectory was
+optimised at this step (``restarted``, ``trajectory_restart``).
 """
 from __future__ import annotations
 
@@ -105,6 +110,7 @@ class AbstractionAgent:
         self._tracker = None
         self.trajectory = None
         self.seed = 0                   # learn's seed (seeds the sampled trajectory starts)
+        self.replans = self.restarts = 0   # per episode: re-plans (waypoints), new trajectories
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
@@ -471,11 +477,17 @@ class AbstractionAgent:
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             self._controller.reset()
             self._log = []
-            self.replans = 0
+            self.replans = self.restarts = 0
             if self._tracker is not None:   # its time counts in the first step's solve_ms
                 t0 = time.perf_counter()
                 self._start_trajectory(x)
                 start_s = time.perf_counter() - t0
+        restarted = self._restart_trajectory(x)
+        if restarted:                       # its time counts in this step's solve_ms
+            t0 = time.perf_counter()
+            self._tracker.start(x)
+            self.restarts += 1
+            start_s += time.perf_counter() - t0
         out = None if self._tracker is None else self._tracker.step(x)
         if out is not None:         # along the optimised trajectory (tracking="trajectory")
             u, info = out
@@ -496,9 +508,19 @@ class AbstractionAgent:
             "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
             "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
             "solve_ms": 1e3 * (info.solve_time + start_s),
-            "nominal": "mpc" if out is None else "trajectory",
+            "nominal": "mpc" if out is None else "trajectory", "restarted": restarted,
         })
         return u.astype(self.env.action_space.dtype), state
+
+    def _restart_trajectory(self, x) -> bool:
+        """Whether to optimise a new trajectory from x (``trajectory_restart``): the current one
+        (not failed) has fewer steps left than the tracker re-optimises over, with x outside the
+        target."""
+        tr = self._tracker
+        if not self.config.trajectory_restart or tr is None or tr.solution is None \
+                or not tr.solution.ok:
+            return False
+        return tr.remaining < tr.min_horizon and not self.task.target.contains(x)
 
     def _start_trajectory(self, x0) -> None:
         """Start tracking from x0: the offline trajectory when it starts at x0, else one

@@ -54,6 +54,8 @@ class AgentConfig:
     trajectory_samples: int = 0         # random piecewise-constant starts (0: u_ref held only)
     trajectory_pieces: int = 5          # pieces of a sampled start
     trajectory_keep: int = 4            # best sampled starts (by rollout cost) optimised
+    trajectory_restart: bool = False    # a trajectory used up outside the target: optimise a new
+                                        # one from the state (else the tube-MPC takes over)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
@@ -94,6 +96,7 @@ _LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="saf
 _SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
                         q_weights=(1.0, 0.01), reinit="always", tighten="safety")
 _PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory_tube="one_step",
+                        trajectory_restart=True,
                         q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, reinit="always",
                         tighten="safety", gain_r=(0.01, 0.4))
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)

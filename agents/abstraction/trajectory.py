@@ -237,6 +237,12 @@ class TrajectoryTracker:
         return self.solution
 
     @property
+    def remaining(self) -> int:
+        """Steps of the current nominal not yet tracked (0 without one)."""
+        s = self.solution
+        return 0 if s is None else s.horizon - (self.t - self._offset)
+
+    @property
     def active(self) -> bool:
         s = self.solution
         return s is not None and s.ok and self.t - self._offset < s.horizon
