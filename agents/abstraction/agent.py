@@ -482,7 +482,7 @@ class AbstractionAgent:
                 t0 = time.perf_counter()
                 self._start_trajectory(x)
                 start_s = time.perf_counter() - t0
-        restarted = self._restart_trajectory(x)
+        restarted = bool(self._log) and self._restart_trajectory(x)   # not right after a start
         if restarted:                       # its time counts in this step's solve_ms
             t0 = time.perf_counter()
             self._tracker.start(x)
