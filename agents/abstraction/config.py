@@ -54,8 +54,9 @@ class AgentConfig:
     trajectory_samples: int = 0         # random piecewise-constant starts (0: u_ref held only)
     trajectory_pieces: int = 5          # pieces of a sampled start
     trajectory_keep: int = 4            # best sampled starts (by rollout cost) optimised
-    trajectory_restart: bool = False    # a trajectory used up outside the target: optimise a new
-                                        # one from the state (else the tube-MPC takes over)
+    trajectory_restart: bool = False    # fewer than `horizon` steps of the trajectory left outside
+                                        # the target: optimise a new one from the state (else the
+                                        # tube-MPC takes over when it is used up)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
