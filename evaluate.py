@@ -70,13 +70,35 @@ def parse_args(argv=None):
                         "baselines (stable-baselines3) run on the same environments, seeds and "
                         "initial states and add a comparison table (default: abstraction)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--env-kwargs", default="{}", metavar="JSON",
+                   help="keyword arguments (a JSON object) for every environment of the chosen "
+                        "benchmarks, over their own, for every agent: another layout or start, "
+                        """e.g. '{"initial_state": [-3, 4, 0.3, 0], "initial_box": [[-3.5, 3.5, 0.2, 0], """
+                        """[-2.5, 4.5, 0.4, 0]]}' for parking (default: none)""")
     args = p.parse_args(argv)
+    try:
+        args.env_kwargs = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as err:
+        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({err})")
+    if not isinstance(args.env_kwargs, dict):
+        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     names = sorted(BENCHMARKS) if args.benchmark == "all" else [
         b.strip() for b in args.benchmark.split(",") if b.strip()]
     bad = [b for b in names if b not in BENCHMARKS]
     if bad or not names:
         p.error(f"unknown benchmark {bad or args.benchmark!r}; choose from {sorted(BENCHMARKS)} or 'all'")
     args.benchmarks = list(PAPER_BENCHMARKS) if args.benchmark == "all" else names
+    if args.env_kwargs:      # fail fast: every chosen benchmark's environment takes them
+        import gymnasium
+
+        import na_envs  # noqa: F401  (registers the environments)
+
+        for name in args.benchmarks:
+            bench = BENCHMARKS[name]
+            try:
+                gymnasium.make(bench.env_id, **{**bench.env_kwargs, **args.env_kwargs}).close()
+            except (TypeError, ValueError) as err:
+                p.error(f"--env-kwargs {args.env_kwargs} do not fit {name} ({bench.env_id}): {err}")
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
     args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
     agents = list(AGENTS) if args.agent == "all" else [a.strip() for a in args.agent.split(",") if a.strip()]
@@ -143,8 +165,18 @@ def _error_stats(err, names, scale=1.0):
                 "mean": float(np.abs(err[:, i]).mean() * scale)} for i, n in enumerate(names)}
 
 
+def benchmark_of(name: str, env_kwargs=None):
+    """The suite's benchmark ``name``, with ``env_kwargs`` (``--env-kwargs``) over its own."""
+    from dataclasses import replace
+
+    from agents.suite import get_benchmark
+
+    bench = get_benchmark(name)
+    return replace(bench, env_kwargs={**bench.env_kwargs, **env_kwargs}) if env_kwargs else bench
+
+
 def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None,
-             keep_agent: bool = True, agent_dir=None):
+             keep_agent: bool = True, agent_dir=None, env_kwargs=None):
     """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
 
     ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
@@ -152,6 +184,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     tube is re-sized for that variant's declared disturbance bound. Default: one variant, the
     benchmark's own environment. Seed 0's agent is returned under ``_agent`` when ``keep_agent``
     (in-process runs) and saved to ``agent_dir`` when given (for the figures of parallel runs).
+    ``env_kwargs``: over the benchmark's own (``benchmark_of``), under each variant's.
     """
     import gymnasium
 
@@ -159,9 +192,8 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     from agents.abstraction.agent import AbstractionAgent
     from agents.abstraction.config import preset
     from agents.evaluation import initial_states, run_episode
-    from agents.suite import get_benchmark
 
-    bench = get_benchmark(benchmark)
+    bench = benchmark_of(benchmark, env_kwargs)
     variants = variants or [("", {})]
     envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
@@ -182,7 +214,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     report = dict(agent.report)
     report["timing"]["offline_s"] = offline_s
     out = {
-        "seed": seed, "report": report, "variants": runs,
+        "seed": seed, "report": report, "variants": runs, "env_kwargs": dict(env_kwargs or {}),
         "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
         "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
         "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else None,
@@ -301,11 +333,13 @@ def _run_seeds(benchmark, args, variants=None, out_dir=None):
     if jobs > 1:
         agent_dir = None if out_dir is None else Path(out_dir) / "agent_seed0"
         runs = Parallel(n_jobs=jobs, return_as="generator")(
-            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False, agent_dir)
+            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False, agent_dir,
+                              args.env_kwargs)
             for s in seeds)
         outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({jobs} jobs)", leave=False))
     else:
-        outs = [run_seed(benchmark, args.preset, s, args.episodes, variants)
+        outs = [run_seed(benchmark, args.preset, s, args.episodes, variants,
+                         env_kwargs=args.env_kwargs)
                 for s in tqdm(seeds, desc=benchmark, leave=False)]
     return outs
 
@@ -334,9 +368,8 @@ def evaluate_benchmark(benchmark, args, out_dir):
     import gymnasium
 
     import na_envs  # noqa: F401  (registers the environments)
-    from agents.suite import get_benchmark
 
-    bench = get_benchmark(benchmark)
+    bench = benchmark_of(benchmark, args.env_kwargs)
     seeds_out = _variant(_run_seeds(benchmark, args, out_dir=out_dir), "")
     logs = [l for s in seeds_out for l in s.get("logs", [])]
     if benchmark in ERROR_TABLES:
@@ -442,9 +475,8 @@ def _seed0_agent(benchmark, seeds_out):
 
             import na_envs  # noqa: F401  (registers the environments)
             from agents.abstraction.agent import AbstractionAgent
-            from agents.suite import get_benchmark
 
-            bench = get_benchmark(benchmark)
+            bench = benchmark_of(benchmark, s.get("env_kwargs"))
             return AbstractionAgent.load(s["_agent_dir"], gymnasium.make(bench.env_id, **bench.env_kwargs))
     return None
 
@@ -487,6 +519,19 @@ def _comparison_data(seeds_out):
             "samples": int(ok[0]["report"]["samples"]) if ok else 0}
 
 
+def _baseline_budget(benchmark, algo, budget, seed, env_kwargs):
+    """What ``train_baseline`` takes for one run: the budget preset, or with ``env_kwargs`` the
+    preset's config on those environments (another config hash: its own cached model)."""
+    from dataclasses import replace
+
+    from agents.baselines import baseline_config
+
+    if not env_kwargs:
+        return budget
+    config = baseline_config(benchmark, algo, budget, seed)
+    return replace(config, env_kwargs={**config.env_kwargs, **env_kwargs})
+
+
 def _train_baseline(benchmark, algo, budget, seed, cache_dir):
     """Train one baseline into the cache (worker of :func:`compare_baselines`)."""
     from agents.baselines import train_baseline
@@ -503,12 +548,15 @@ def compare_baselines(benchmark, args, out_dir, abstraction=None):
     from agents.baselines import BaselineAgent
     from agents.comparison import comparison_markdown, comparison_rows, plot_learning_curves, write_comparison
     from agents.evaluation import initial_states, run_episode
-    from agents.suite import get_benchmark
 
     from tqdm.auto import tqdm
 
-    bench = get_benchmark(benchmark)
-    budget = "default" if args.preset == "paper" else args.preset
+    bench = benchmark_of(benchmark, args.env_kwargs)
+    preset_budget = "default" if args.preset == "paper" else args.preset
+
+    def budget(algo, seed):
+        return _baseline_budget(benchmark, algo, preset_budget, seed, args.env_kwargs)
+
     results, offline, samples, curves = {}, {}, {}, {}
     if abstraction is not None:
         results["abstraction"] = abstraction["episodes"]
@@ -520,13 +568,15 @@ def compare_baselines(benchmark, args, out_dir, abstraction=None):
 
         runs = [(a, s) for a in algos for s in range(args.seeds)]
         done = Parallel(n_jobs=args.jobs, return_as="generator")(
-            delayed(_train_baseline)(benchmark, a, budget, s, out_dir / "baselines") for a, s in runs)
+            delayed(_train_baseline)(benchmark, a, budget(a, s), s, out_dir / "baselines")
+            for a, s in runs)
         list(tqdm(done, total=len(runs), desc=f"{benchmark} RL training ({args.jobs} jobs)", leave=False))
     for algo in algos:
         records, times, n = [], [], []
         curves[algo] = []
         for seed in tqdm(range(args.seeds), desc=f"{benchmark} {algo}", leave=False):
-            agent = BaselineAgent.train(benchmark, algo, budget, seed, cache_dir=out_dir / "baselines")
+            agent = BaselineAgent.train(benchmark, algo, budget(algo, seed), seed,
+                                        cache_dir=out_dir / "baselines")
             times.append(agent.offline_seconds)
             n.append(agent.samples)
             curves[algo].append(agent.info.get("learning_curve", []))
@@ -576,6 +626,7 @@ def main(argv=None):
         total = time.perf_counter() - t0
         if res is not None:
             res["timing"]["total_s"] = total
+            res["env_kwargs"] = args.env_kwargs
             (bdir / "results.json").write_text(json.dumps(_jsonable(res), indent=2))
         print(f"\n## {name} ({args.preset}, {args.seeds} seed(s) x {args.episodes} episode(s), "
               f"{total:.0f} s)\n")

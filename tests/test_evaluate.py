@@ -15,6 +15,12 @@ import evaluate
     (["--jobs", "0"], "--jobs must be >= 1"),
     (["--agent", "dqn"], "unknown agent"),
     (["--benchmark", "swingup", "--preset", "paper"], "no 'paper' agent preset for ['swingup']"),
+    (["--env-kwargs", '{"initial_state": '], "--env-kwargs must be a JSON object"),
+    (["--env-kwargs", "[1, 2]"], "--env-kwargs must be a JSON object, got [1, 2]"),
+    (["--benchmark", "vehicle", "--env-kwargs", '{"intial_state": [0, 0, 0]}'],
+     "do not fit vehicle"),
+    (["--benchmark", "vehicle", "--env-kwargs", '{"initial_state": [9, 0, 0]}'],
+     "do not fit vehicle"),
 ])
 def test_bad_configuration_fails_fast(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -95,3 +101,21 @@ def test_no_plan_is_no_failure():
     assert [f["seed"] for f in res["failures"]] == [2]
     assert res["plan"]["status"] == ["not planned", "budget exhausted"]
     assert res["plan"]["cost"] == [None, 1.0] and res["cells"]["on_plan"] == 3.0
+
+
+def test_env_kwargs_reach_every_environment_and_the_results(tmp_path):
+    """--env-kwargs: the episodes start where the override says, and results.json records it;
+    the RL baselines get them in their config (so their own cached models)."""
+    start = [-2.0, 0.5, 0.2]
+    kw = json.dumps({"initial_state": start})
+    assert evaluate.main(["--benchmark", "vehicle", "--preset", "quick", "--no-figures", "--jobs",
+                          "1", "--out", str(tmp_path), "--env-kwargs", kw]) == 0
+    res = json.loads((tmp_path / "vehicle" / "results.json").read_text())
+    assert res["env_kwargs"] == {"initial_state": start}
+    assert res["per_episode"][0]["initial_state"] == start
+    assert evaluate.benchmark_of("vehicle", {"initial_state": start}).env_kwargs["initial_state"] == start
+    assert evaluate._baseline_budget("vehicle", "sac", "default", 0, {}) == "default"
+    config = evaluate._baseline_budget("vehicle", "sac", "default", 0, {"initial_state": start})
+    from agents.baselines import baseline_config
+    plain = baseline_config("vehicle", "sac", "default", 0)
+    assert config.env_kwargs["initial_state"] == start and config.hash != plain.hash
