@@ -94,9 +94,9 @@ def parse_args(argv=None):
         import na_envs  # noqa: F401  (registers the environments)
 
         for name in args.benchmarks:
-            bench = BENCHMARKS[name]
+            bench = benchmark_of(name, args.env_kwargs)
             try:
-                gymnasium.make(bench.env_id, **{**bench.env_kwargs, **args.env_kwargs}).close()
+                gymnasium.make(bench.env_id, **bench.env_kwargs).close()
             except (TypeError, ValueError) as err:
                 p.error(f"--env-kwargs {args.env_kwargs} do not fit {name} ({bench.env_id}): {err}")
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds

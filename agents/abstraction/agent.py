@@ -293,8 +293,8 @@ class AbstractionAgent:
         S_faces, s_faces = self._faces     # region bit b of z is [S_b z + s_b >= 0]
 
         def obstacle_guards(cell):
-            """Those faces as half-spaces -S_b z <= s_b: the guards of the mode-sequence
-            iteration's QPs (TubeMPC.guards)."""
+            """Those faces as half-spaces -S_b z <= s_b: the guards kept, tightened, in every
+            QP of the tube-MPC (TubeMPC.guards)."""
             faces = [b - n_neurons for b in single_faces(cell)]
             return -S_faces[faces], s_faces[faces]
 

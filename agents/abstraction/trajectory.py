@@ -39,9 +39,10 @@ measured state leaves the tube cross-section of its step (the model error exceed
 of the trajectory is re-optimised from the measured state (shrinking horizon, warm-started with
 the remaining inputs; the sampled starts too if that gives no certified trajectory).  With
 ``tube="one_step"`` (its margin holds for one step only) it is re-optimised at every step, as
-the receding-horizon controller re-solves.  When the trajectory is used up (fewer than
-``min_horizon`` steps left), ``step`` returns None and the agent's receding-horizon controller
-takes over (catch and hold the target).
+the receding-horizon controller re-solves.  With fewer than ``min_horizon`` steps left it is no
+longer re-optimised; when it is used up, ``step`` returns None and the agent's receding-horizon
+controller takes over (catch and hold the target) -- or, with the agent's
+``trajectory_restart``, a new trajectory is started before that while outside the target.
 """
 from __future__ import annotations
 

@@ -292,9 +292,8 @@ class TubeMPC:
         # nominal restarts at the measured state each step: only u_bar_0 is applied, untightened)
         self.tighten_inputs = bool(tighten_inputs)
         # guards(mode) -> (H, h): half-spaces H [x; u] <= h holding on the mode's cell, kept (and
-        # tightened by the tube) in the QPs without cell constraints too -- the mode-sequence
-        # iteration. The agent passes, per obstacle the cell is outside of by a single face, that
-        # face: the iteration's inputs then steer clear of the obstacles along their rollout.
+        # tightened by the tube) in every QP, with or without cell constraints (module docstring).
+        # The agent passes, per obstacle the cell is outside of by a single face, that face.
         self.guards = guards
         self._guards: dict = {}    # mode key -> guard block (Hx, Hu, h, C)
         self._Z: dict = {}
