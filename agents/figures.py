@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
-from agents.abstraction.polytope import HPolytope  # noqa: E402
+from agents.abstraction.geometry.polytope import HPolytope  # noqa: E402
 
 
 def slice_cells(complex_, z0, dims=(0, 1), grid: int = 60):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.abstraction.network import ReLUNetwork
+from agents.abstraction.model.network import ReLUNetwork
 
 
 def random_net(d_in: int, hidden=(16,), n_state: int | None = None, seed: int = 0,

@@ -20,9 +20,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from agents.abstraction.controller import HybridController  # noqa: E402
-from agents.abstraction.minimax import robust_gain, solve_gare  # noqa: E402
-from agents.abstraction.tube_mpc import TubeMPC, terminal_from_mode  # noqa: E402
+from agents.abstraction.control.controller import HybridController  # noqa: E402
+from agents.abstraction.control.minimax import robust_gain, solve_gare  # noqa: E402
+from agents.abstraction.control.tube_mpc import TubeMPC, terminal_from_mode  # noqa: E402
 
 
 def vehicle_cell(theta=0.3, v=0.8, dt=0.05):

@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _nets import NETS, VEHICLE_HIGH, VEHICLE_LOW, random_net, unit_domain, vehicle_data  # noqa: E402
 
-from agents.abstraction import lp  # noqa: E402
-from agents.abstraction.partition import CellComplex, pattern_key  # noqa: E402
+from agents.abstraction.geometry import lp  # noqa: E402
+from agents.abstraction.cells.partition import CellComplex, pattern_key  # noqa: E402
 
 
 def naive_bsp(net, lower, upper, tol=1e-7):
@@ -126,7 +126,7 @@ def main():
     if not args.no_vehicle:
         import torch
         torch.set_num_threads(1)
-        from agents.abstraction.model import ReLUModel
+        from agents.abstraction.model.training import ReLUModel
         X, U, Xn = vehicle_data(1500, seed=0)
         t0 = time.perf_counter()
         net = ReLUModel(3, 2, (25,), target="delta", seed=0).fit(X, U, Xn).export()

@@ -31,11 +31,11 @@ import time
 
 import numpy as np
 
-from agents.abstraction.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
-from agents.abstraction.labels import label_cells
-from agents.abstraction.network import ReLUNetwork
-from agents.abstraction.partition import CellComplex
-from agents.abstraction.planner import bco_plan, shortest_path
+from agents.abstraction.planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from agents.abstraction.cells.labels import label_cells
+from agents.abstraction.model.network import ReLUNetwork
+from agents.abstraction.cells.partition import CellComplex
+from agents.abstraction.planning.planner import bco_plan, shortest_path
 
 
 def train_delta_net(X, U, Xn, hidden=25, epochs=3000, lr=1e-2, seed=0):

@@ -8,7 +8,7 @@ import pytest
 import na_envs  # noqa: F401
 from agents.abstraction.agent import AbstractionAgent, equilibrium_input
 from agents.abstraction.config import AgentConfig, preset
-from agents.abstraction.network import ReLUNetwork
+from agents.abstraction.model.network import ReLUNetwork
 from agents.evaluation import run_episode
 
 

@@ -5,11 +5,11 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from agents.abstraction.automaton import WeightedAutomaton
-from agents.abstraction.costs import CachedCost, GeometricCost
-from agents.abstraction.network import ReLUNetwork
-from agents.abstraction.partition import CellComplex
-from agents.abstraction.planner import shortest_path
+from agents.abstraction.planning.automaton import WeightedAutomaton
+from agents.abstraction.planning.costs import CachedCost, GeometricCost
+from agents.abstraction.model.network import ReLUNetwork
+from agents.abstraction.cells.partition import CellComplex
+from agents.abstraction.planning.planner import shortest_path
 
 
 def explored(seed=0):

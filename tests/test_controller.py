@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from agents.abstraction.controller import HybridController
-from agents.abstraction.minimax import robust_gain
-from agents.abstraction.tube_mpc import TubeMPC, terminal_box, terminal_from_mode
+from agents.abstraction.control.controller import HybridController
+from agents.abstraction.control.minimax import robust_gain
+from agents.abstraction.control.tube_mpc import TubeMPC, terminal_box, terminal_from_mode
 from tests._control_fixtures import Mode, box, double_integrator
 
 EPS = np.array([0.004, 0.004])

@@ -4,13 +4,13 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from agents.abstraction.automaton import WeightedAutomaton
-from agents.abstraction.costs import CachedCost, GeometricCost
-from agents.abstraction.labels import (
+from agents.abstraction.planning.automaton import WeightedAutomaton
+from agents.abstraction.planning.costs import CachedCost, GeometricCost
+from agents.abstraction.cells.labels import (
     InitialInObstacleError, LabellingError, TargetInObstacleError, label_cells)
-from agents.abstraction.network import ReLUNetwork
-from agents.abstraction.partition import CellComplex
-from agents.abstraction.planner import shortest_path
+from agents.abstraction.model.network import ReLUNetwork
+from agents.abstraction.cells.partition import CellComplex
+from agents.abstraction.planning.planner import shortest_path
 
 
 @dataclass(frozen=True)

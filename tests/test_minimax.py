@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from agents.abstraction.minimax import (NoSaddlePointError, gare_residual, min_feasible_gamma,
+from agents.abstraction.control.minimax import (NoSaddlePointError, gare_residual, min_feasible_gamma,
                                         robust_gain, solve_gare)
 
 

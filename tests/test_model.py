@@ -10,8 +10,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from _nets import vehicle_data, VEHICLE_LOW, VEHICLE_HIGH  # noqa: E402
 
 torch = pytest.importorskip("torch")
-from agents.abstraction.error_bound import covering_radius, error_bound, heldout_errors, net_lipschitz  # noqa: E402
-from agents.abstraction.model import ReLUModel  # noqa: E402
+from agents.abstraction.model.error_bound import covering_radius, error_bound, heldout_errors, net_lipschitz  # noqa: E402
+from agents.abstraction.model.training import ReLUModel  # noqa: E402
 
 
 def test_same_seed_same_weights_and_export_matches_torch():

@@ -9,7 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from _nets import random_net  # noqa: E402
 
-from agents.abstraction.network import ReLUNetwork, output_map_for  # noqa: E402
+from agents.abstraction.model.network import ReLUNetwork, output_map_for  # noqa: E402
 
 
 @pytest.mark.parametrize("target", ["next_state", "delta", "acceleration"])

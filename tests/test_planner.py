@@ -7,10 +7,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from agents.abstraction.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
-from agents.abstraction.network import ReLUNetwork
-from agents.abstraction.partition import CellComplex
-from agents.abstraction.planner import (
+from agents.abstraction.planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from agents.abstraction.model.network import ReLUNetwork
+from agents.abstraction.cells.partition import CellComplex
+from agents.abstraction.planning.planner import (
     Plan, bco_plan, candidate_cells, cost_to_go, hamming, key_of, pattern_of, shortest_path)
 
 
@@ -312,8 +312,8 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
     (x = 0.5, opposite orientation): crossing such a plane flips several bits at once and is ONE
     move.  Both candidate modes, the planners and networkx Dijkstra on the fully enumerated graph
     (edges: cells one..n_max hyperplanes apart) agree; the plan crosses a coincident plane."""
-    from agents.abstraction.labels import label_cells
-    from agents.abstraction.planner import move_distance
+    from agents.abstraction.cells.labels import label_cells
+    from agents.abstraction.planning.planner import move_distance
     rng = np.random.default_rng(seed)
     target = _box(0.5, 0.9, -0.3, 0.3)
     regions = [target, _box(-0.4, 0.5, 0.3, 0.8), _box(-0.4, 0.5, -0.8, -0.3)]
@@ -356,7 +356,7 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
 def test_barrier_key_gives_the_same_plans_and_builds_fewer_cells(seed):
     """labels.barrier_key() decides "barrier" from the pattern key exactly as is_barrier does on
     the cell; passed to the planners it only saves building barrier cells: same plans, fewer cells."""
-    from agents.abstraction.labels import label_cells
+    from agents.abstraction.cells.labels import label_cells
     rng = np.random.default_rng(seed)
     target = _box(0.5, 0.9, -0.3, 0.3)
     obstacles = [_box(-0.3, 0.2, -0.7, 0.6), _box(-0.9, -0.5, 0.4, 0.9)]
@@ -389,7 +389,7 @@ def test_barrier_key_gives_the_same_plans_and_builds_fewer_cells(seed):
 
 
 def test_barrier_key_is_none_without_refined_obstacles():
-    from agents.abstraction.labels import label_cells
+    from agents.abstraction.cells.labels import label_cells
     cx = grid_complex([1, 2, 3], [1, 2, 3], 4, 4)       # unrefined: barriers by the "meets" rule
     labels = label_cells(cx, initial_state=[0.5, 0.5], target=_box(3.2, 3.8, 3.2, 3.8),
                          obstacles=[_box(1.2, 2.8, 1.2, 2.8)])

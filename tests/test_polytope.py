@@ -5,8 +5,8 @@ import pytest
 
 cdd = pytest.importorskip("cdd")
 
-from agents.abstraction import lp
-from agents.abstraction.polytope import HPolytope
+from agents.abstraction.geometry import lp
+from agents.abstraction.geometry.polytope import HPolytope
 
 
 def cdd_essential(A, b):

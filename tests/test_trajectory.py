@@ -3,10 +3,10 @@ torque-limited piecewise-affine pendulum that must swing back before it can go u
 import numpy as np
 import pytest
 
-from agents.abstraction.minimax import robust_gain
-from agents.abstraction.trajectory import (TrajectoryTracker, optimise_multistart, optimise_trajectory,
+from agents.abstraction.control.minimax import robust_gain
+from agents.abstraction.control.trajectory import (TrajectoryTracker, optimise_multistart, optimise_trajectory,
                                            rollout_cost, sampled_starts)
-from agents.abstraction.tube_mpc import TubeMPC
+from agents.abstraction.control.tube_mpc import TubeMPC
 from tests._control_fixtures import Mode, box
 
 DT, GRAVITY, TORQUE = 0.05, 10.0, 4.0     # |u| <= 0.9: 36 % of the gravity torque

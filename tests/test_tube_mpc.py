@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from agents.abstraction.qp import DenseQP, solve_qp
+from agents.abstraction.control.qp import DenseQP, solve_qp
 
-from agents.abstraction.minimax import robust_gain
-from agents.abstraction.tube_mpc import (TubeMPC, joint_polytope, mrpi_outer, terminal_box,
+from agents.abstraction.control.minimax import robust_gain
+from agents.abstraction.control.tube_mpc import (TubeMPC, joint_polytope, mrpi_outer, terminal_box,
                                          terminal_from_mode)
 from tests._control_fixtures import Mode, box, double_integrator, pwa_cells
 

@@ -27,7 +27,7 @@ Tracking (``config.tracking``): "target" tracks the target region's centre with 
 holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells
 grouped by their obstacle-face bits: the plan says on which side of each obstacle to go) and the
 target centre once the plan's last region is reached. Leaving the plan re-plans from the cell the
-state is in. "trajectory" (``agents.abstraction.trajectory``) optimises one long nominal motion
+state is in. "trajectory" (``agents.abstraction.control.trajectory``) optimises one long nominal motion
 (``trajectory_horizon`` steps) on the piecewise-affine model at learn time, from the task's
 initial state (re-optimised from another start, warm-started), tracks it with the per-cell minimax
 gains, re-optimises when the state leaves its tube, and hands over to the tube-MPC above (target
@@ -56,15 +56,15 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from .config import AgentConfig
-from .controller import HybridController
-from .costs import BoxDistanceHeuristic, CachedCost, GeometricCost
-from .labels import label_cells
-from .minimax import robust_gain
-from .network import ReLUNetwork
-from .partition import CellComplex, key_pattern
-from .planner import Plan, bco_plan, shortest_path
-from .trajectory import TrajectoryTracker
-from .tube_mpc import MPCSolution, TubeMPC
+from .control.controller import HybridController
+from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from .cells.labels import label_cells
+from .control.minimax import robust_gain
+from .model.network import ReLUNetwork
+from .cells.partition import CellComplex, key_pattern
+from .planning.planner import Plan, bco_plan, shortest_path
+from .control.trajectory import TrajectoryTracker
+from .control.tube_mpc import MPCSolution, TubeMPC
 
 
 def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: int = 20):
@@ -115,7 +115,7 @@ class AbstractionAgent:
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
         """Run the offline pipeline (module docstring, steps 1-6) for ``seed``."""
-        from .model import ReLUModel  # the only torch module: imported where it is needed
+        from .model.training import ReLUModel  # the only torch module: imported where it is needed
 
         cfg, task, timing = self.config, self.task, {}
         self.seed = int(seed)
@@ -326,7 +326,7 @@ class AbstractionAgent:
             else np.zeros(0, int)
 
     def _build_tracker(self, gain, tighten_rows, guards) -> TrajectoryTracker:
-        """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.trajectory):
+        """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.control.trajectory):
         horizon N_T, P_T = trajectory_terminal_factor x Q, the nominal's input box shrunk towards
         its centre by trajectory_input_margin (the rest is left to the error feedback)."""
         cfg, task = self.config, self.task
@@ -359,7 +359,7 @@ class AbstractionAgent:
     def _target_centre(self):
         """Centre of the target region within the state domain: the box centre for a box, else
         the Chebyshev centre of the target polytope intersected with the domain."""
-        from .polytope import HPolytope
+        from .geometry.polytope import HPolytope
 
         task, n = self.task, self.task.n_state
         low, high = np.asarray(task.state_low, float), np.asarray(task.state_high, float)
@@ -599,7 +599,7 @@ class TransitionQPCost:
         self.mpc, self.u_ref = mpc, np.asarray(u_ref, float)
 
     def __call__(self, from_cell, to_cell) -> float:
-        from .tube_mpc import terminal_from_mode
+        from .control.tube_mpc import terminal_from_mode
 
         n = self.mpc.n
         x0 = from_cell.centre[:n]

@@ -18,13 +18,13 @@ class AgentConfig:
     samples: int = 1500
     data: str = "uniform"               # "uniform" (na_envs.data.sample_transitions) | "chirp" (leg)
     validation_fraction: float = 0.2    # held out for the error bound
-    # model (agents.abstraction.model.ReLUModel)
+    # model (agents.abstraction.model.training.ReLUModel)
     hidden: tuple = (25,)
     target: str = "delta"               # "next_state" | "delta" | "acceleration"
     train_preset: str = "default"       # "default" | "paper"
     train_options: dict = field(default_factory=dict)
     # error bound and tube
-    error_bound: str = "heldout_max"    # which bound sets W (see agents.abstraction.error_bound)
+    error_bound: str = "heldout_max"    # which bound sets W (see agents.abstraction.model.error_bound)
     safety_factor: float = 1.5          # paper: tube radius 1.5 x max model error
     # abstraction
     refine_regions: bool = True         # cut cells along obstacle/target faces
@@ -44,7 +44,7 @@ class AgentConfig:
     alpha: float = 0.9                  # discount of the game (35)
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
-                                        # "trajectory" (agents.abstraction.trajectory)
+                                        # "trajectory" (agents.abstraction.control.trajectory)
     trajectory_horizon: int = 0         # N_T, steps of the optimised nominal ("trajectory" only)
     trajectory_input_margin: float = 0.1    # fraction of the input range left to the feedback
     trajectory_terminal_factor: float = 1e4  # P_T = factor x Q at step N_T (no hard terminal set)
@@ -155,7 +155,7 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     },
     # dm_control swing-up (issue 8): the receding-horizon MPC (20 steps) never pumps energy, so
     # the nominal is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then
-    # the tube-MPC catches and holds (agents.abstraction.trajectory; README, "Swing-up").
+    # the tube-MPC catches and holds (agents.abstraction.control.trajectory; README, "Swing-up").
     # 64 neurons: the 16 of the pendulum preset leave a one-step error of 0.066 rad/s, close to
     # the 0.08 rad/s the torque can change per step, and every QP is infeasible.
     "swingup": {

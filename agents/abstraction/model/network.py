@@ -1,6 +1,6 @@
 """Numpy side of the neural abstraction: a feed-forward ReLU network and its per-cell affine maps.
 
-Torch-free.  `agents.abstraction.model.ReLUModel.export()` returns a :class:`ReLUNetwork`.
+Torch-free.  `agents.abstraction.model.training.ReLUModel.export()` returns a :class:`ReLUNetwork`.
 
 Notation (paper, section 3): z = [x, u] (d = n + m), hidden layers l = 1..L with pre-activations
 y_l = W_l o_{l-1} + b_l, o_0 = z, o_l = ReLU(y_l); raw output y = W_{L+1} o_L + b_{L+1}; the

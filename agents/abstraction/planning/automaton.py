@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from agents.abstraction.planner import pattern_of
+from agents.abstraction.planning.planner import pattern_of
 
 FORMAT = "na-control/weighted-automaton"
 VERSION = 1

@@ -1,7 +1,7 @@
 """ReLU dynamics model (section 2.2, eq. 13): the only torch module of the project.
 
 `ReLUModel` trains a feed-forward ReLU net on transitions (x, u, x_next) and exports a numpy
-:class:`~agents.abstraction.network.ReLUNetwork` with the input/output normalisation folded into
+:class:`~agents.abstraction.model.network.ReLUNetwork` with the input/output normalisation folded into
 the first and last layers.  What the net learns (`target`):
 
 * "next_state":   y = x_next

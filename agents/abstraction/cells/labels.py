@@ -30,7 +30,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from agents.abstraction.polytope import HPolytope
+from agents.abstraction.geometry.polytope import HPolytope
 
 LABEL_INITIAL, LABEL_TARGET, LABEL_BARRIER = "initial", "target", "barrier"
 TARGET_RULES = ("inside", "meets")

@@ -44,9 +44,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import lp
-from .network import ReLUNetwork
-from .polytope import ZERO_ROW, HPolytope, normalise_rows
+from ..geometry import lp
+from ..model.network import ReLUNetwork
+from ..geometry.polytope import ZERO_ROW, HPolytope, normalise_rows
 
 
 def pattern_key(pattern) -> str:

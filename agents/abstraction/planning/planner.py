@@ -36,7 +36,7 @@ from typing import Any, Callable, Collection, Iterable, Iterator
 
 import numpy as np
 
-from .partition import pattern_key
+from ..cells.partition import pattern_key
 
 STATUS_REACHED = "reached"
 STATUS_UNREACHABLE = "unreachable"
