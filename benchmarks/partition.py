@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _nets import NETS, VEHICLE_HIGH, VEHICLE_LOW, random_net, unit_domain, vehicle_data  # noqa: E402
 
 from agents.abstraction.geometry import lp  # noqa: E402
-from agents.abstraction.cells.partition import CellComplex, pattern_key  # noqa: E402
+from agents.abstraction.cells.keys import pattern_key  # noqa: E402
+from agents.abstraction.cells.partition import CellComplex  # noqa: E402
 
 
 def naive_bsp(net, lower, upper, tol=1e-7):

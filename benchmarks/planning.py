@@ -35,7 +35,8 @@ from agents.abstraction.planning.costs import BoxDistanceHeuristic, CachedCost, 
 from agents.abstraction.cells.labels import label_cells
 from agents.abstraction.model.network import ReLUNetwork
 from agents.abstraction.cells.partition import CellComplex
-from agents.abstraction.planning.planner import bco_plan, shortest_path
+from agents.abstraction.planning.bco import bco_plan
+from agents.abstraction.planning.search import shortest_path
 
 
 def train_delta_net(X, U, Xn, hidden=25, epochs=3000, lr=1e-2, seed=0):

@@ -57,7 +57,7 @@ def main():
     rows = [one(agent, starts[0], None, "task initial state")]
     for k, x0 in enumerate(starts[1:], 1):
         rows += [one(agent, x0, None, f"start {k}"), one(agent, x0, offline, f"start {k}")]
-    out = {"horizon": agent.config.trajectory_horizon, "learn_or_load_cpu_s": learn_s, "runs": rows}
+    out = {"horizon": agent.config.trajectory.horizon, "learn_or_load_cpu_s": learn_s, "runs": rows}
     if args.json:
         print(json.dumps(out, indent=2))
         return

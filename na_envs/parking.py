@@ -63,7 +63,7 @@ highway-env configuration (``ParkingEnv.highway_config``) and why:
 Distinct faces: the agent's cell complex cuts D along every face plane of every region. Faces of
 different boxes on one plane (the two cars are mirror images, and neighbouring heading slices
 share their edge) make cells whose facet neighbour differs in several bits, which the planner's
-facet walk (``agents.abstraction.planning.planner.candidate_cells``, n_max = 1) drops - the lot then looks
+facet walk (``agents.abstraction.planning.moves.candidate_cells``, n_max = 1) drops - the lot then looks
 disconnected ("unreachable"). The growing margins keep every plane distinct; they only enlarge
 the (already conservative) boxes.
 

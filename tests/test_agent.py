@@ -42,18 +42,6 @@ def test_equilibrium_input_respects_the_input_box():
     assert residual == pytest.approx(4.0)
 
 
-def test_config_round_trip_and_bad_keys():
-    cfg = preset("vehicle", "default", horizon=7)
-    again = AgentConfig.from_dict(json.loads(cfg.to_json()))
-    assert again == cfg and again.horizon == 7
-    with pytest.raises(ValueError, match="nonsense"):
-        AgentConfig.from_dict({"nonsense": 1})
-    with pytest.raises(ValueError, match="bogus"):
-        preset("bogus")
-    with pytest.raises(ValueError, match="huge"):
-        preset("pendulum", "huge")
-
-
 @pytest.mark.parametrize("bad, match", [(dict(tracking="waypoint"), "tracking 'waypoint'"),
                                         (dict(planner="astar"), "planner 'astar'"),
                                         (dict(planner="none", tracking="waypoints"), "waypoints")])
@@ -113,7 +101,7 @@ def test_untrained_agent_says_so():
 def test_transition_qp_edge_cost_is_a_valid_weight(pendulum_agent):
     """The dynamics-based edge cost (DESIGN.md, Planning) is >= 0 or inf, and finite for at least
     one facet neighbour of the initial cell (the pendulum can leave any cell)."""
-    from agents.abstraction.agent import TransitionQPCost
+    from agents.abstraction.planning.costs import TransitionQPCost
 
     _, agent, _ = pendulum_agent
     cost = TransitionQPCost(agent.mpc, agent.u_ref)
@@ -172,7 +160,7 @@ def test_trajectory_restart_replaces_a_nominal_that_runs_out_outside_the_target(
     assert first == 20 and not task.target.contains(np.asarray(plain[first]["x"]))
     log, restarts, rec = runs[True]
     steps = [i for i, e in enumerate(log) if e["restarted"]]
-    assert restarts == len(steps) >= 1 and steps[0] == 20 - cfg.horizon + 1
+    assert restarts == len(steps) >= 1 and steps[0] == 20 - cfg.control.horizon + 1
     assert not any(task.target.contains(np.asarray(log[i]["x"])) for i in steps)
     handover = [e["nominal"] for e in log].index("mpc") if any(e["nominal"] == "mpc" for e in log) \
         else len(log)

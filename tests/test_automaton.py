@@ -9,7 +9,7 @@ from agents.abstraction.planning.automaton import WeightedAutomaton
 from agents.abstraction.planning.costs import CachedCost, GeometricCost
 from agents.abstraction.model.network import ReLUNetwork
 from agents.abstraction.cells.partition import CellComplex
-from agents.abstraction.planning.planner import shortest_path
+from agents.abstraction.planning.search import shortest_path
 
 
 def explored(seed=0):

@@ -10,7 +10,7 @@ from agents.abstraction.cells.labels import (
     InitialInObstacleError, LabellingError, TargetInObstacleError, label_cells)
 from agents.abstraction.model.network import ReLUNetwork
 from agents.abstraction.cells.partition import CellComplex
-from agents.abstraction.planning.planner import shortest_path
+from agents.abstraction.planning.search import shortest_path
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from _nets import random_net, unit_domain  # noqa: E402
 
 from agents.abstraction.model.network import ReLUNetwork  # noqa: E402
-from agents.abstraction.cells.partition import CellComplex, key_pattern, pattern_key  # noqa: E402
+from agents.abstraction.cells.keys import key_pattern, pattern_key
+from agents.abstraction.cells.partition import CellComplex  # noqa: E402
 
 
 def f32_net(d, hidden, seed, target="delta", dt=None):

@@ -10,8 +10,11 @@ import pytest
 from agents.abstraction.planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
 from agents.abstraction.model.network import ReLUNetwork
 from agents.abstraction.cells.partition import CellComplex
-from agents.abstraction.planning.planner import (
-    Plan, bco_plan, candidate_cells, cost_to_go, hamming, key_of, pattern_of, shortest_path)
+from agents.abstraction.cells.keys import hamming, key_pattern, pattern_key
+from agents.abstraction.planning.bco import bco_plan
+from agents.abstraction.planning.moves import candidate_cells
+from agents.abstraction.planning.plan import Plan
+from agents.abstraction.planning.search import cost_to_go, shortest_path
 
 
 def make_complex(W1, b1, lower, upper, n_state, regions=None):
@@ -79,7 +82,7 @@ def assert_valid(plan, cx, start, targets, barrier, n_max, cost):
     for a, b, w in zip(plan.keys, plan.keys[1:], plan.edge_costs):
         assert 1 <= hamming(a, b) <= n_max
         assert b not in barrier
-        ca, cb = cx.cell(pattern_of(a)), cx.cell(pattern_of(b))
+        ca, cb = cx.cell(key_pattern(a)), cx.cell(key_pattern(b))
         assert ca is not None and cb is not None
         assert w == pytest.approx(cost(ca, cb))
     assert plan.total_cost == pytest.approx(sum(plan.edge_costs))
@@ -200,7 +203,7 @@ def test_walled_off_target_is_unreachable_for_both(n_max):
     assert sp.status == "unreachable" and math.isinf(sp.total_cost)
     bco = bco_plan(cx, start, target, barrier, GeometricCost(2), n_max=n_max, max_steps=50)
     assert bco.status == "stalled"
-    assert all(not 2 < cx.cell(pattern_of(k)).centre[0] < 4 for k in bco.keys)
+    assert all(not 2 < cx.cell(key_pattern(k)).centre[0] < 4 for k in bco.keys)
 
 
 def test_infinite_cost_edges_are_not_taken():
@@ -261,7 +264,7 @@ def test_cost_to_go_is_backward_dijkstra_with_forward_costs(seed):
         assert plan.total_cost == pytest.approx(opt)
         assert sum(plan.edge_costs) == pytest.approx(opt)
         for a, b, w in zip(plan.keys, plan.keys[1:], plan.edge_costs):
-            assert w == pytest.approx(cost(cx.cell(pattern_of(a)), cx.cell(pattern_of(b))))
+            assert w == pytest.approx(cost(cx.cell(key_pattern(a)), cx.cell(key_pattern(b))))
     back = type(ctg).from_dict(json.loads(json.dumps(ctg.to_dict())))
     assert back.value == ctg.value and back.next_key == ctg.next_key
 
@@ -279,9 +282,9 @@ def test_cost_to_go_within_explored_cells():
 
 def test_key_pattern_round_trip():
     p = np.array([True, False, True, True])
-    assert key_of(p) == "1011" and (pattern_of("1011") == p).all()
+    assert pattern_key(p) == "1011" and (key_pattern("1011") == p).all()
     with pytest.raises(ValueError):
-        pattern_of("10a")
+        key_pattern("10a")
 
 
 def test_multi_bit_moves_across_barrier_corners_only_in_flips_mode():
@@ -313,7 +316,7 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
     move.  Both candidate modes, the planners and networkx Dijkstra on the fully enumerated graph
     (edges: cells one..n_max hyperplanes apart) agree; the plan crosses a coincident plane."""
     from agents.abstraction.cells.labels import label_cells
-    from agents.abstraction.planning.planner import move_distance
+    from agents.abstraction.planning.moves import move_distance
     rng = np.random.default_rng(seed)
     target = _box(0.5, 0.9, -0.3, 0.3)
     regions = [target, _box(-0.4, 0.5, 0.3, 0.8), _box(-0.4, 0.5, -0.8, -0.3)]
@@ -338,7 +341,7 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
         assert plan.total_cost == pytest.approx(opt)
         steps = list(zip(plan.keys, plan.keys[1:]))
         assert all(1 <= move_distance(cx, a, b) <= n_max for a, b in steps)
-        assert all(b not in barrier and cx.cell(pattern_of(b)) is not None for a, b in steps)
+        assert all(b not in barrier and cx.cell(key_pattern(b)) is not None for a, b in steps)
         assert plan.keys[-1] in targets
         if n_max == 1:
             assert any(hamming(a, b) > 1 for a, b in steps)     # a coincident crossing is used

@@ -57,12 +57,18 @@ from scipy.optimize import lsq_linear
 
 from .config import AgentConfig
 from .control.controller import HybridController
-from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost, TransitionQPCost
 from .cells.labels import label_cells
 from .control.minimax import robust_gain
+from .control.safety import SafetyPolicy
+from .model.error_bound import heldout_errors
 from .model.network import ReLUNetwork
-from .cells.partition import CellComplex, key_pattern
-from .planning.planner import Plan, bco_plan, shortest_path
+from .cells.keys import key_pattern
+from .cells.partition import CellComplex
+from .planning.bco import bco_plan
+from .planning.plan import Plan
+from .planning.route import WaypointRoute
+from .planning.search import shortest_path
 from .control.trajectory import TrajectoryTracker
 from .control.tube_mpc import MPCSolution, TubeMPC
 
@@ -95,12 +101,12 @@ class AbstractionAgent:
         self.env = env
         self.task = env.unwrapped.task
         self.config = cfg = config or AgentConfig()
-        if cfg.tracking not in ("waypoints", "target", "trajectory"):
-            raise ValueError(f"unknown tracking {cfg.tracking!r}; expected 'waypoints', 'target' "
+        if cfg.control.tracking not in ("waypoints", "target", "trajectory"):
+            raise ValueError(f"unknown tracking {cfg.control.tracking!r}; expected 'waypoints', 'target' "
                              "or 'trajectory'")
-        if cfg.planner not in ("exact", "bco", "none"):
-            raise ValueError(f"unknown planner {cfg.planner!r}; expected 'exact', 'bco' or 'none'")
-        if cfg.planner == "none" and cfg.tracking == "waypoints":
+        if cfg.planning.planner not in ("exact", "bco", "none"):
+            raise ValueError(f"unknown planner {cfg.planning.planner!r}; expected 'exact', 'bco' or 'none'")
+        if cfg.planning.planner == "none" and cfg.control.tracking == "waypoints":
             raise ValueError("tracking='waypoints' follows the plan's free regions: it needs "
                              "planner 'exact' or 'bco', not 'none'")
         self.report: dict = {}
@@ -110,7 +116,8 @@ class AbstractionAgent:
         self._tracker = None
         self.trajectory = None
         self.seed = 0                   # learn's seed (seeds the sampled trajectory starts)
-        self.replans = self.restarts = 0   # per episode: re-plans (waypoints), new trajectories
+        self.route = None               # WaypointRoute, built with the controller
+        self.restarts = 0               # per episode: new trajectories (trajectory.restart)
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
@@ -122,41 +129,42 @@ class AbstractionAgent:
         t = time.perf_counter()
         X, U, Xn = self._collect(seed, progress)
         timing["data_s"] = time.perf_counter() - t
-        n_val = max(1, int(round(cfg.validation_fraction * len(X))))
+        n_val = max(1, int(round(cfg.data.validation_fraction * len(X))))
         perm = np.random.default_rng(seed).permutation(len(X))
         val, tr = perm[:n_val], perm[n_val:]
 
         t = time.perf_counter()
-        model = ReLUModel(task.n_state, task.n_action, hidden=cfg.hidden, target=cfg.target,
-                          dt=task.dt, preset=cfg.train_preset, seed=seed, **cfg.train_options)
+        model = ReLUModel(task.n_state, task.n_action, hidden=cfg.model.hidden, target=cfg.model.target,
+                          dt=task.dt, preset=cfg.model.train_preset, seed=seed, **cfg.model.train_options)
         model.fit(X[tr], U[tr], Xn[tr], X[val], U[val], Xn[val], progress=progress)
         self.network = model.export()
         self.loss_history = {k: list(v) for k, v in model.history.items()}
         timing["train_s"] = time.perf_counter() - t
 
-        err = np.abs(Xn[val] - self.network.forward(np.hstack([X[val], U[val]])))
-        stats = {"max": err.max(0).tolist(), "q99": np.quantile(err, 0.99, axis=0).tolist(),
-                 "mean": err.mean(0).tolist()}
+        heldout = heldout_errors(self.network, X[val], U[val], Xn[val], quantiles=(0.99,))
+        err_max = heldout["heldout_max"]
+        stats = {"max": err_max.tolist(), "q99": heldout["heldout_q99"].tolist(),
+                 "mean": heldout["heldout_mean"].tolist()}
         disturbance = np.zeros(task.n_state)
         if getattr(task, "disturbance_bound", None) is not None:
             disturbance = np.asarray(task.disturbance_bound, float)
-        if cfg.error_bound != "heldout_max":
-            raise ValueError(f"unknown error_bound {cfg.error_bound!r} (only 'heldout_max' is built in)")
-        self.epsilon = cfg.safety_factor * err.max(0) + disturbance
+        if cfg.error_bound.kind != "heldout_max":
+            raise ValueError(f"unknown error_bound {cfg.error_bound.kind!r} (only 'heldout_max' is built in)")
+        self.epsilon = cfg.error_bound.safety_factor * err_max + disturbance
         self.samples = int(len(X))
 
         t = time.perf_counter()
         self._build_abstraction()
         timing["partition_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        self.plan = None if cfg.planner == "none" else self._plan(self.labels.initial)
+        self.plan = None if cfg.planning.planner == "none" else self._plan(self.labels.initial)
         self.bco = None
-        if cfg.planner == "bco":
+        if cfg.planning.planner == "bco":
             self.bco = bco_plan(self.complex, self.labels.initial, self.labels.is_target,
-                                self.labels.is_barrier, self.cost, n_max=cfg.n_max,
-                                max_steps=cfg.max_expansions, barrier_key=self.labels.barrier_key())
+                                self.labels.is_barrier, self.cost, n_max=cfg.planning.n_max,
+                                max_steps=cfg.planning.max_expansions, barrier_key=self.labels.barrier_key())
         timing["plan_s"] = time.perf_counter() - t
-        self._set_route(self.active_plan)
+        self.route.set_plan(self.active_plan)
         t = time.perf_counter()
         self._precompute_gains(self.active_plan)
         timing["gains_s"] = time.perf_counter() - t
@@ -167,7 +175,7 @@ class AbstractionAgent:
             timing["trajectory_s"] = time.perf_counter() - t
         self.report = {
             "samples": self.samples, "error_heldout": stats,
-            "epsilon": self.epsilon.tolist(), "epsilon_bound": f"{cfg.safety_factor} x heldout_max"
+            "epsilon": self.epsilon.tolist(), "epsilon_bound": f"{cfg.error_bound.safety_factor} x heldout_max"
             + (" + disturbance bound" if disturbance.any() else ""),
             "disturbance_bound": disturbance.tolist(),
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
@@ -189,13 +197,13 @@ class AbstractionAgent:
         from na_envs.data import chirp_experiment, sample_transitions
 
         cfg = self.config
-        if cfg.data == "uniform":
-            return sample_transitions(self.env, cfg.samples, seed, progress=progress)
-        if cfg.data == "chirp":
-            duration = cfg.samples * self.task.dt
+        if cfg.data.source == "uniform":
+            return sample_transitions(self.env, cfg.data.samples, seed, progress=progress)
+        if cfg.data.source == "chirp":
+            duration = cfg.data.samples * self.task.dt
             d = chirp_experiment(self.env, duration_s=duration, seed=seed)
-            return d["X"][: cfg.samples], d["U"][: cfg.samples], d["X_next"][: cfg.samples]
-        raise ValueError(f"unknown data source {cfg.data!r}; expected 'uniform' or 'chirp'")
+            return d["X"][: cfg.data.samples], d["U"][: cfg.data.samples], d["X_next"][: cfg.data.samples]
+        raise ValueError(f"unknown data source {cfg.data.source!r}; expected 'uniform' or 'chirp'")
 
     def _build_abstraction(self):
         """Cells, labels, references, gains and the controller for the trained network."""
@@ -205,12 +213,7 @@ class AbstractionAgent:
         lower = np.concatenate([task.state_low, task.action_low])
         upper = np.concatenate([task.state_high, task.action_high])
         self.complex = CellComplex(self.network, lower, upper,
-                                   regions=regions if cfg.refine_regions else None)
-        net = self.network
-        self._hidden = list(zip(net.weights[:-1], net.biases[:-1]))
-        S, s0 = self.complex.bit_hyperplanes(np.zeros(self.complex.n_bits, bool))
-        self._faces = (S[net.n_neurons:], s0[net.n_neurons:])   # region faces: pattern-independent
-        self._cell_by_bits: dict = {}
+                                   regions=regions if cfg.cells.refine_regions else None)
         self.x_goal = self._target_centre()
         self.u_ref, self.u_ref_residual = equilibrium_input(self.network, self.x_goal,
                                                             task.action_low, task.action_high)
@@ -225,7 +228,7 @@ class AbstractionAgent:
         if bound.shape != (self.task.n_state,) or np.any(bound < 0) or not np.all(np.isfinite(bound)):
             raise ValueError(f"disturbance bound must be {self.task.n_state} finite numbers >= 0, got {bound}")
         err = np.asarray(self.report["error_heldout"]["max"], float)
-        self.epsilon = self.config.safety_factor * err + bound
+        self.epsilon = self.config.error_bound.safety_factor * err + bound
         self.report["epsilon"], self.report["disturbance_bound"] = self.epsilon.tolist(), bound.tolist()
         self._build_controller()
         if self.trajectory is not None and self.trajectory.ok:   # its tube was for the old eps
@@ -234,117 +237,79 @@ class AbstractionAgent:
             self.report["trajectory"] = self._trajectory_summary()
 
     def _build_controller(self):
-        """Weights, per-cell minimax gains, the tube-MPC and the hybrid controller for eps."""
+        """Weights, per-cell minimax gains, the safety policy, the tube-MPC and the hybrid
+        controller for eps; the edge cost (and heuristic) of the planner."""
         cfg, task = self.config, self.task
+        ctl = cfg.control
         n, m = task.n_state, task.n_action
         x_range = np.asarray(task.state_high, float) - np.asarray(task.state_low, float)
         u_range = np.asarray(task.action_high, float) - np.asarray(task.action_low, float)
-        q = np.asarray(cfg.q_weights or np.ones(n), float)
-        r = np.asarray(cfg.r_weights or np.ones(m), float)
+        q = np.asarray(ctl.q_weights or np.ones(n), float)
+        r = np.asarray(ctl.r_weights or np.ones(m), float)
         self.Q = np.diag(q / x_range ** 2)
-        self.R = np.diag(r / u_range ** 2) * 1e-2
-        Qg = np.diag(cfg.gain_q) if cfg.gain_q else self.Q
-        Rg = np.diag(cfg.gain_r) if cfg.gain_r else self.R
+        self.R = np.diag(r / u_range ** 2) * ctl.input_weight_scale
+        Qg = np.diag(ctl.gain_q) if ctl.gain_q else self.Q
+        Rg = np.diag(ctl.gain_r) if ctl.gain_r else self.R
 
         def gain(mode):
             key = mode.key[: self.network.n_neurons]      # the affine map depends on neuron bits only
             g = self._gains.get(key)
             if g is None:
-                g = robust_gain(mode.A, mode.B, Qg, Rg, cfg.alpha, cfg.gamma)
+                g = robust_gain(mode.A, mode.B, Qg, Rg, ctl.alpha, ctl.gamma)
                 self._gains[key] = g
             return g.K
 
         self._gain = gain
-        if cfg.tighten not in ("all", "safety"):
-            raise ValueError(f"unknown tighten {cfg.tighten!r}; expected 'all' or 'safety'")
-        n_neurons = self.network.n_neurons
-        obstacle_groups = [np.asarray(self.complex.region_bits[i], int)
-                           for i in range(1, 1 + len(task.obstacles))] if cfg.refine_regions else []
-
-        def single_faces(cell):
-            """Per obstacle the cell is outside of by one face only, that face's bit (the one bit
-            that keeps the cell out of the obstacle)."""
-            pattern = np.asarray(cell.pattern)
-            return [int(group[pattern[group]][0]) for group in obstacle_groups
-                    if pattern[group].sum() == 1]
-
-        def obstacle_face_rows(cell):
-            """The cell's rows on those faces (a row may carry another bit of the face's plane
-            group)."""
-            bits = np.asarray(cell.facet_bits)
-            mask = np.zeros(bits.size, bool)
-            for b in single_faces(cell):
-                mask |= np.isin(bits, self.complex.flip_set(b))
-            return mask
-
-        def tighten_rows(cell):
-            """Rows the tube tightens: domain walls (state walls only under "safety"); the
-            obstacle faces the cell borders; with tighten="all" also the neuron facets. Faces
-            between free cells (target faces, other obstacle faces) are not tightened: the union
-            of free cells is free, and tightening them would forbid crossing."""
-            bits = np.asarray(cell.facet_bits)
-            mask = bits < 0
-            if cfg.tighten == "safety":     # input walls bind the nominal only (tighten_inputs=False)
-                mask &= np.abs(cell.polytope.A[:, :n]).sum(1) > 0
-            if cfg.tighten == "all":
-                mask |= (bits >= 0) & (bits < n_neurons)
-            return mask | obstacle_face_rows(cell)
-
-        S_faces, s_faces = self._faces     # region bit b of z is [S_b z + s_b >= 0]
-
-        def obstacle_guards(cell):
-            """Those faces as half-spaces -S_b z <= s_b: the guards kept, tightened, in every
-            QP of the tube-MPC (TubeMPC.guards)."""
-            faces = [b - n_neurons for b in single_faces(cell)]
-            return -S_faces[faces], s_faces[faces]
-
-        guard = obstacle_guards if obstacle_groups and cfg.guard_obstacles else None
-
-        self.mpc = TubeMPC(self.Q, self.R, horizon=cfg.horizon, x_low=task.state_low,
+        n_obstacles = len(task.obstacles) if cfg.cells.refine_regions else 0
+        self.safety = SafetyPolicy.for_complex(self.complex, n, n_obstacles, tighten=ctl.tighten,
+                                               guard=ctl.guard_obstacles)
+        self.mpc = TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
-                           w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
-                           tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
-                           guards=guard)
-        self._controller = HybridController(self.mpc, reinit=cfg.reinit)
-        self._tracker = self._build_tracker(gain, tighten_rows, guard) \
-            if cfg.tracking == "trajectory" else None
+                           w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
+                           tighten_rows=self.safety.tighten_rows,
+                           tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn)
+        self._controller = HybridController(self.mpc, reinit=ctl.reinit)
+        self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
-        if cfg.edge_cost == "geometric":
-            dims = np.flatnonzero(q > 0.05 * q.max())
+        ratio = cfg.planning.position_weight_ratio
+        if cfg.planning.edge_cost == "geometric":
+            dims = np.flatnonzero(q > ratio * q.max())
             geometric = GeometricCost(n, dims=dims)
             self.cost = CachedCost(geometric)
             if hasattr(task.target, "low"):         # A*: distance to the target box, admissible
                 self.heuristic = BoxDistanceHeuristic(geometric, task.target.low[dims],
                                                       task.target.high[dims])
-        elif cfg.edge_cost == "qp":
+        elif cfg.planning.edge_cost == "qp":
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
-            raise ValueError(f"unknown edge_cost {cfg.edge_cost!r}; expected 'geometric' or 'qp'")
-        obstacle_bits = [self.complex.region_bits[i] for i in range(1, 1 + len(task.obstacles))] \
-            if cfg.refine_regions else []
-        self._obstacle_bits = np.concatenate(obstacle_bits).astype(int) if obstacle_bits \
-            else np.zeros(0, int)
+            raise ValueError(f"unknown edge_cost {cfg.planning.edge_cost!r}; expected 'geometric' or 'qp'")
+        obstacle_bits = np.concatenate(self.safety.obstacle_bits).astype(int) \
+            if self.safety.obstacle_bits else np.zeros(0, int)
+        goal_dims = np.flatnonzero(np.diag(self.Q) < ratio * np.diag(self.Q).max())
+        self.route = WaypointRoute(self.complex, obstacle_bits, self.x_goal, self.u_ref, goal_dims,
+                                   self._plan)
 
-    def _build_tracker(self, gain, tighten_rows, guards) -> TrajectoryTracker:
+    def _build_tracker(self, gain) -> TrajectoryTracker:
         """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.control.trajectory):
-        horizon N_T, P_T = trajectory_terminal_factor x Q, the nominal's input box shrunk towards
-        its centre by trajectory_input_margin (the rest is left to the error feedback)."""
-        cfg, task = self.config, self.task
-        if cfg.trajectory_horizon < 1:
-            raise ValueError(f"tracking='trajectory' needs trajectory_horizon >= 1, got {cfg.trajectory_horizon}")
-        if not 0 <= cfg.trajectory_input_margin < 1:
-            raise ValueError(f"trajectory_input_margin must be in [0, 1), got {cfg.trajectory_input_margin}")
+        horizon N_T, P_T = trajectory.terminal_factor x Q, the nominal's input box shrunk towards
+        its centre by trajectory.input_margin (the rest is left to the error feedback)."""
+        cfg, task, tr = self.config, self.task, self.config.trajectory
+        if tr.horizon < 1:
+            raise ValueError(f"tracking='trajectory' needs trajectory.horizon >= 1, got {tr.horizon}")
+        if not 0 <= tr.input_margin < 1:
+            raise ValueError(f"trajectory.input_margin must be in [0, 1), got {tr.input_margin}")
         lo, hi = np.asarray(task.action_low, float), np.asarray(task.action_high, float)
-        mid, half = (lo + hi) / 2, (1 - cfg.trajectory_input_margin) * (hi - lo) / 2
-        mpc = TubeMPC(self.Q, self.R, horizon=cfg.trajectory_horizon, x_low=task.state_low,
+        mid, half = (lo + hi) / 2, (1 - tr.input_margin) * (hi - lo) / 2
+        mpc = TubeMPC(self.Q, self.R, horizon=tr.horizon, x_low=task.state_low,
                       x_high=task.state_high, u_low=mid - half, u_high=mid + half,
-                      w_bound=self.epsilon, gain=gain, P=cfg.trajectory_terminal_factor * self.Q,
-                      tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
-                      guards=guards, tube=cfg.trajectory_tube)
-        sampling = dict(samples=cfg.trajectory_samples, pieces=cfg.trajectory_pieces,
-                        keep=cfg.trajectory_keep, seed=self.seed) if cfg.trajectory_samples else None
-        return TrajectoryTracker(mpc, self._locate, self._allowed, self.x_goal, self.u_ref, lo, hi,
-                                 max_iter=cfg.trajectory_iterations, min_horizon=cfg.horizon,
+                      w_bound=self.epsilon, gain=gain, P=tr.terminal_factor * self.Q,
+                      tighten_rows=self.safety.tighten_rows,
+                      tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
+                      tube=tr.tube)
+        sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed) \
+            if tr.samples else None
+        return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
+                                 lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
                                  sampling=sampling)
 
     def _trajectory_summary(self) -> dict | None:
@@ -373,8 +338,8 @@ class AbstractionAgent:
     def _plan(self, start) -> Plan:
         cfg = self.config
         return shortest_path(self.complex, start, self.labels.is_target, self.labels.is_barrier,
-                             self.cost, n_max=cfg.n_max, heuristic=self.heuristic,
-                             max_expansions=cfg.max_expansions, barrier_key=self.labels.barrier_key())
+                             self.cost, n_max=cfg.planning.n_max, heuristic=self.heuristic,
+                             max_expansions=cfg.planning.max_expansions, barrier_key=self.labels.barrier_key())
 
     @property
     def active_plan(self) -> Plan | None:
@@ -385,80 +350,21 @@ class AbstractionAgent:
             return None if p is None else {"status": p.status, "reason": p.reason,
                                            "cost": p.total_cost, "cells": len(p.keys),
                                            "expanded": p.expanded, "seconds": p.seconds}
-        return {"planner": self.config.planner, "exact": one(self.plan), "bco": one(self.bco),
+        return {"planner": self.config.planning.planner, "exact": one(self.plan), "bco": one(self.bco),
                 "cells_built": len(self.complex.cells()) if hasattr(self.complex, "cells") else None}
-
-    # ------------------------------------------------------------------ route (waypoints)
-    def _signature(self, pattern) -> str:
-        return "".join("1" if b else "0" for b in np.asarray(pattern)[self._obstacle_bits])
-
-    def _set_route(self, plan: Plan):
-        """Group the plan's cells by obstacle-face bits: the free regions it passes, in order."""
-        self._route, self._route_points = [], []
-        if plan is None or not plan.reached:
-            return
-        for key in plan.keys:
-            cell = self.complex.cell(key_pattern(key))
-            sig = self._signature(cell.pattern)
-            lo, hi = cell.polytope.bounding_box()
-            lo, hi = lo[: self.task.n_state], hi[: self.task.n_state]
-            if not self._route or self._route[-1] != sig:
-                self._route.append(sig)
-                self._route_points.append([lo, hi])
-            else:
-                box = self._route_points[-1]
-                box[0], box[1] = np.minimum(box[0], lo), np.maximum(box[1], hi)
 
     def _reference(self, x):
         """(x_ref, u_ref) for the measured state x (module docstring, "Tracking")."""
-        if self.config.tracking in ("target", "trajectory") or len(self._route) <= 1:
+        if self.config.control.tracking in ("target", "trajectory"):
             return self.x_goal, self.u_ref
-        z = np.concatenate([x, self.u_ref])
-        sig = self._signature(self.complex.bits_at(np.clip(z, self.complex.lower, self.complex.upper)))
-        if sig not in self._route:
-            try:
-                self._set_route(self._plan(self.complex.cell_at(np.clip(z, self.complex.lower,
-                                                                       self.complex.upper))))
-                self.replans += 1
-            except ValueError:
-                pass
-            if sig not in self._route:
-                return self.x_goal, self.u_ref
-        k = len(self._route) - 1 - self._route[::-1].index(sig)
-        if k >= len(self._route) - 2:
-            return self.x_goal, self.u_ref
-        lo, hi = self._route_points[k + 1]
-        x_ref = self.x_goal.copy()
-        x_ref[: len(lo)] = (lo + hi) / 2
-        dims = np.flatnonzero(np.diag(self.Q) < 0.05 * np.diag(self.Q).max())
-        x_ref[dims] = self.x_goal[dims]
-        return x_ref, self.u_ref
+        return self.route.reference(x)
+
+    @property
+    def replans(self) -> int:
+        """Re-plans of this episode (``tracking="waypoints"``: the state left the route)."""
+        return 0 if self.route is None else self.route.replans
 
     # ------------------------------------------------------------------ online
-    def _locate(self, z):
-        """The cell holding z (clipped to D): the hot path of the mode-sequence rollouts.
-
-        The pattern is computed directly from the weights and the region faces and looked up in a
-        dict keyed by its bytes; ``CellComplex.cell_at`` is asked only for a pattern not seen yet
-        (it also resolves points on a boundary between cells).
-        """
-        z = np.minimum(np.maximum(z, self.complex.lower), self.complex.upper)
-        o, bits = z, []
-        for W, b in self._hidden:
-            y = W @ o + b
-            bits.append(y >= 0.0)
-            o = np.maximum(y, 0.0)
-        bits.append(self._faces[0] @ z + self._faces[1] >= 0.0)
-        key = np.concatenate(bits).tobytes()
-        cell = self._cell_by_bits.get(key)
-        if cell is None:
-            try:
-                cell = self.complex.cell_at(z)
-            except (ValueError, RuntimeError):
-                return None
-            self._cell_by_bits[key] = cell
-        return cell
-
     def _allowed(self, cell) -> bool:
         return not self.labels.is_barrier(cell)
 
@@ -477,7 +383,7 @@ class AbstractionAgent:
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             self._controller.reset()
             self._log = []
-            self.replans = self.restarts = 0
+            self.route.replans = self.restarts = 0
             if self._tracker is not None:   # its time counts in the first step's solve_ms
                 t0 = time.perf_counter()
                 self._start_trajectory(x)
@@ -494,7 +400,7 @@ class AbstractionAgent:
             x_ref, in_tube, x_pred = self.x_goal, self._tracker.last_in_tube, self._tracker.last_x_pred
         else:
             x_ref, u_ref = self._reference(x)
-            self._controller.set_transition(locate=self._locate, allowed=self._allowed,
+            self._controller.set_transition(locate=self.complex.locate, allowed=self._allowed,
                                             x_ref=x_ref, u_ref=u_ref)
             in_tube = self._controller.contains(x)
             x_pred = None if self._controller.x_bar is None else self._controller.x_bar.tolist()
@@ -517,7 +423,7 @@ class AbstractionAgent:
         (not failed) has fewer steps left than the tracker re-optimises over, with x outside the
         target."""
         tr = self._tracker
-        if not self.config.trajectory_restart or tr is None or tr.solution is None \
+        if not self.config.trajectory.restart or tr is None or tr.solution is None \
                 or not tr.solution.ok:
             return False
         return tr.remaining < tr.min_horizon and not self.task.target.contains(x)
@@ -574,7 +480,7 @@ class AbstractionAgent:
         agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
         loss = d / "loss.json"
         agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}
-        agent._set_route(agent.active_plan)
+        agent.route.set_plan(agent.active_plan)
         if (d / "trajectory.npz").exists():
             agent.trajectory = agent._load_trajectory(d / "trajectory.npz")
         return agent
@@ -585,25 +491,3 @@ class AbstractionAgent:
         modes = [self.complex.cell(key_pattern(str(k))) for k in t["modes"]]
         return MPCSolution(summary.get("status", "optimal"), t["x_bar"], t["u_bar"], modes,
                            len(modes), cost=summary.get("cost", np.inf), tube_halfwidth=t["tube"])
-
-
-class TransitionQPCost:
-    """Edge cost = optimal value of the paper's one-cell transition QP (33)-(34).
-
-    From the state part of the current cell's Chebyshev centre, stay in the current cell and end
-    with (x_N, u) in the next cell (shortest horizon up to N); inf when no horizon is feasible.
-    A relaxed solution (the next cell farther than N steps) counts with its penalised cost.
-    """
-
-    def __init__(self, mpc: TubeMPC, u_ref):
-        self.mpc, self.u_ref = mpc, np.asarray(u_ref, float)
-
-    def __call__(self, from_cell, to_cell) -> float:
-        from .control.tube_mpc import terminal_from_mode
-
-        n = self.mpc.n
-        x0 = from_cell.centre[:n]
-        x_ref = to_cell.centre[:n]
-        sol = self.mpc.solve_transition(x0, from_cell, terminal_from_mode(to_cell, self.mpc.gain(to_cell)),
-                                        x_ref, self.u_ref)
-        return float(sol.cost) if sol.ok and np.isfinite(sol.cost) else float("inf")

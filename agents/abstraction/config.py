@@ -1,43 +1,75 @@
-"""Configuration of the abstraction agent, and its presets per benchmark.
+"""Configuration of the abstraction agent, in one section per stage of the pipeline, and its
+presets per benchmark.
 
-``paper`` keeps the paper's sizes and training (section 6: Adam, lr 1e-3, batch 64, 200 epochs;
-vehicle 1500 samples / 25 neurons, leg 8000 / 40, pendulum 1000 / 16). ``default`` is what we
-measured to work better (see README, "Presets"); ``quick`` is a smoke-test size.
+``AgentConfig`` has six sections -- ``data``, ``model``, ``error_bound``, ``cells``, ``planning``,
+``control`` and ``trajectory`` -- each a small dataclass; every numeric threshold the pipeline uses
+is a named field with a comment. ``AgentConfig.to_dict`` / ``from_dict`` give the JSON round trip
+(``{"data": {...}, "model": {...}, ...}``); a flat dict as written by earlier versions of this
+package (``{"samples": 1500, "horizon": 20, "trajectory_horizon": 0, ...}``) still loads, each flat
+name mapped to its section by ``FLAT_NAMES``.
+
+``preset(benchmark, name, **overrides)``: ``paper`` keeps the paper's sizes and training (section
+6: Adam, lr 1e-3, batch 64, 200 epochs; vehicle 1500 samples / 25 neurons, leg 8000 / 40,
+pendulum 1000 / 16). ``default`` is what we measured to work better (README, "Presets");
+``quick`` is a smoke-test size. Overrides are flat names (``horizon=7``) or whole sections
+(``control={"horizon": 7}``).
 """
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields
 
 
-@dataclass
-class AgentConfig:
-    """Everything the abstraction agent's pipeline needs, as plain data (JSON round trip)."""
-
-    # data
+@dataclass(frozen=True)
+class DataConfig:
     samples: int = 1500
-    data: str = "uniform"               # "uniform" (na_envs.data.sample_transitions) | "chirp" (leg)
+    source: str = "uniform"             # "uniform" (na_envs.data.sample_transitions) | "chirp" (leg)
     validation_fraction: float = 0.2    # held out for the error bound
-    # model (agents.abstraction.model.training.ReLUModel)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The ReLU model (agents.abstraction.model.training.ReLUModel)."""
+
     hidden: tuple = (25,)
     target: str = "delta"               # "next_state" | "delta" | "acceleration"
     train_preset: str = "default"       # "default" | "paper"
     train_options: dict = field(default_factory=dict)
-    # error bound and tube
-    error_bound: str = "heldout_max"    # which bound sets W (see agents.abstraction.model.error_bound)
+
+
+@dataclass(frozen=True)
+class ErrorBoundConfig:
+    """The disturbance box W of the tube (agents.abstraction.model.error_bound)."""
+
+    kind: str = "heldout_max"           # which bound sets W
     safety_factor: float = 1.5          # paper: tube radius 1.5 x max model error
-    # abstraction
+
+
+@dataclass(frozen=True)
+class CellsConfig:
     refine_regions: bool = True         # cut cells along obstacle/target faces
-    # planning
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
     planner: str = "exact"              # "exact" (Dijkstra) | "bco" (Alg. 1) | "none" (no cell
                                         # path: for tracking "target"/"trajectory", which use none)
     n_max: int = 1
     edge_cost: str = "geometric"        # "geometric" | "qp" (transition-QP optimal value)
     max_expansions: int = 20000
-    # control (tube-MPC + minimax)
+    position_weight_ratio: float = 0.05  # state coordinates whose Q weight exceeds this fraction of
+                                        # the largest are "positions": the geometric edge cost and
+                                        # the waypoints measure and move those only
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Tube-MPC + minimax gain (agents.abstraction.control)."""
+
     horizon: int = 20
     q_weights: tuple = ()               # per state dim, relative to (domain range)^2; () -> ones
     r_weights: tuple = ()               # per input dim, relative to (input range)^2; () -> ones
+    input_weight_scale: float = 1e-2    # R = input_weight_scale x diag(r_weights / range^2)
     terminal_factor: float = 10.0       # P = terminal_factor x Q
     gain_q: tuple = ()                  # minimax Q (35); () -> Q of the MPC
     gain_r: tuple = ()                  # minimax R (35); () -> R of the MPC
@@ -45,42 +77,103 @@ class AgentConfig:
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
                                         # "trajectory" (agents.abstraction.control.trajectory)
-    trajectory_horizon: int = 0         # N_T, steps of the optimised nominal ("trajectory" only)
-    trajectory_input_margin: float = 0.1    # fraction of the input range left to the feedback
-    trajectory_terminal_factor: float = 1e4  # P_T = factor x Q at step N_T (no hard terminal set)
-    trajectory_iterations: int = 30     # QPs of the sequential-QP line search
-    trajectory_tube: str = "stagewise"  # the nominal's tube: "stagewise" | "one_step" (re-solved
-                                        # every step; TubeMPC)
-    trajectory_samples: int = 0         # random piecewise-constant starts (0: u_ref held only)
-    trajectory_pieces: int = 5          # pieces of a sampled start
-    trajectory_keep: int = 4            # best sampled starts (by rollout cost) optimised
-    trajectory_restart: bool = False    # fewer than `horizon` steps of the trajectory left outside
-                                        # the target: optimise a new one from the state (else the
-                                        # tube-MPC takes over when it is used up)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
-    tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
-    guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
+    tighten: str = "all"                # tube tightening of cell rows: "all" | "safety"
+                                        # (agents.abstraction.control.safety)
+    guard_obstacles: bool = True        # keep the bordering obstacle faces in every QP
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """The long optimised nominal of ``tracking="trajectory"``."""
+
+    horizon: int = 0                    # N_T, steps of the optimised nominal
+    input_margin: float = 0.1           # fraction of the input range left to the feedback
+    terminal_factor: float = 1e4        # P_T = factor x Q at step N_T (no hard terminal set)
+    iterations: int = 30                # QPs of the sequential-QP line search
+    tube: str = "stagewise"             # the nominal's tube: "stagewise" | "one_step" (re-solved
+                                        # every step; TubeMPC)
+    samples: int = 0                    # random piecewise-constant starts (0: u_ref held only)
+    pieces: int = 5                     # pieces of a sampled start
+    keep: int = 4                       # best sampled starts (by rollout cost) optimised
+    restart: bool = False               # fewer than control.horizon steps left outside the target:
+                                        # optimise a new one from the state (else the tube-MPC
+                                        # takes over when it is used up)
+
+
+SECTIONS = {"data": DataConfig, "model": ModelConfig, "error_bound": ErrorBoundConfig,
+            "cells": CellsConfig, "planning": PlanningConfig, "control": ControlConfig,
+            "trajectory": TrajectoryConfig}
+_TUPLES = {("model", "hidden"), ("control", "q_weights"), ("control", "r_weights"),
+           ("control", "gain_q"), ("control", "gain_r")}
+
+# flat field names of earlier versions (and of preset overrides) -> (section, field)
+FLAT_NAMES = {name: (sec, name) for sec, cls in SECTIONS.items() for name in
+              (f.name for f in fields(cls)) if sec not in ("trajectory", "error_bound")}
+FLAT_NAMES.update({"data": ("data", "source"), "error_bound": ("error_bound", "kind"),
+                   "safety_factor": ("error_bound", "safety_factor")})
+FLAT_NAMES.update({f"trajectory_{f.name}": ("trajectory", f.name) for f in fields(TrajectoryConfig)})
+del FLAT_NAMES["source"]
+# names that are both a section and an old flat field: a section when given a dict/section object
+_AMBIGUOUS = {"data", "error_bound"}
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Everything the abstraction agent's pipeline needs, as plain data (JSON round trip)."""
+
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    error_bound: ErrorBoundConfig = field(default_factory=ErrorBoundConfig)
+    cells: CellsConfig = field(default_factory=CellsConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+    def replace(self, **overrides) -> "AgentConfig":
+        """A copy with ``overrides``: flat names (``horizon=7``, ``trajectory_horizon=60``) or
+        sections (``control={"horizon": 7}`` or a ``ControlConfig``)."""
+        sections = {s: asdict(getattr(self, s)) for s in SECTIONS}
+        for name, value in overrides.items():
+            if name in SECTIONS and (name not in _AMBIGUOUS or isinstance(value, (dict, SECTIONS[name]))):
+                value = asdict(value) if isinstance(value, SECTIONS[name]) else dict(value)
+                unknown = set(value) - set(sections[name])
+                if unknown:
+                    raise ValueError(f"unknown {name} config keys {sorted(unknown)}; known: "
+                                     f"{sorted(sections[name])}")
+                sections[name].update(value)
+            elif name in FLAT_NAMES:
+                sec, key = FLAT_NAMES[name]
+                sections[sec][key] = value
+            else:
+                raise ValueError(f"unknown agent config key {name!r}; sections: {sorted(SECTIONS)}, "
+                                 f"flat names: {sorted(FLAT_NAMES)}")
+        return AgentConfig(**{s: SECTIONS[s](**_tuples(s, d)) for s, d in sections.items()})
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["hidden"] = list(self.hidden)
-        for k in ("q_weights", "r_weights", "gain_q", "gain_r"):
-            d[k] = list(d[k])
-        return d
+        out = {}
+        for s in SECTIONS:
+            d = asdict(getattr(self, s))
+            out[s] = {k: list(v) if (s, k) in _TUPLES else v for k, v in d.items()}
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "AgentConfig":
-        d = dict(d)
-        for k in ("hidden", "q_weights", "r_weights", "gain_q", "gain_r"):
-            if k in d:
-                d[k] = tuple(d[k])
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown agent config keys {sorted(unknown)}")
-        return cls(**d)
+        """From :meth:`to_dict`'s nested form, or from an earlier version's flat dict (every key a
+        flat name of ``FLAT_NAMES``; "data" and "error_bound" are sections when their value is a
+        dict, else the old flat fields)."""
+        return cls().replace(**dict(d))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
+
+
+def _tuples(section: str, d: dict) -> dict:
+    return {k: tuple(v) if (section, k) in _TUPLES else v for k, v in d.items()}
+
+
+def _config(**flat) -> AgentConfig:
+    return AgentConfig().replace(**flat)
 
 
 _PAPER_TRAINING = dict(train_preset="paper")
@@ -104,73 +197,77 @@ _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
     "vehicle": {
-        "paper": AgentConfig(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
-                             **_VEHICLE_CONTROL),
-        "default": AgentConfig(samples=1500, hidden=(25,), target="delta",
-                               train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL),
-        "quick": AgentConfig(samples=1500, hidden=(25,), target="delta",
-                             train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL),
+        "paper": _config(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
+                         **_VEHICLE_CONTROL),
+        "default": _config(samples=1500, hidden=(25,), target="delta",
+                           train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL),
+        "quick": _config(samples=1500, hidden=(25,), target="delta",
+                         train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL),
     },
     "pendulum": {
-        "paper": AgentConfig(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
-                             tracking="target", horizon=20, q_weights=(1.0, 0.01), **_PENDULUM_GAIN),
-        "default": AgentConfig(samples=1000, hidden=(16,), target="delta", tracking="target",
-                               horizon=20, q_weights=(1.0, 0.01),
-                               train_options={"epochs": 800, "batch_size": 32, "lr": 3e-3},
-                               **_PENDULUM_GAIN),
-        "quick": AgentConfig(samples=1000, hidden=(16,), target="delta", tracking="target",
-                             horizon=15, q_weights=(1.0, 0.01),
-                             train_options={"epochs": 400, "batch_size": 64},
-                             **_PENDULUM_GAIN),
+        "paper": _config(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
+                         tracking="target", horizon=20, q_weights=(1.0, 0.01), **_PENDULUM_GAIN),
+        "default": _config(samples=1000, hidden=(16,), target="delta", tracking="target",
+                           horizon=20, q_weights=(1.0, 0.01),
+                           train_options={"epochs": 800, "batch_size": 32, "lr": 3e-3},
+                           **_PENDULUM_GAIN),
+        "quick": _config(samples=1000, hidden=(16,), target="delta", tracking="target",
+                         horizon=15, q_weights=(1.0, 0.01),
+                         train_options={"epochs": 400, "batch_size": 64},
+                         **_PENDULUM_GAIN),
     },
     "leg": {
         # paper: the chirp identification of section 6.2 (from hanging rest: both knee branches).
-        "paper": AgentConfig(samples=8000, data="chirp", hidden=(40,), target="acceleration",
-                             **_PAPER_TRAINING, **_LEG_CONTROL),
+        "paper": _config(samples=8000, data="chirp", hidden=(40,), target="acceleration",
+                         **_PAPER_TRAINING, **_LEG_CONTROL),
         # default: uniform joint-state samples on the task's knee branch (na_envs.leg
         # JOINT_SAMPLING_BOX): the Cartesian dynamics are a function there (one branch, away from
         # the fold q2 = 0), so the model error - the tube's W - drops below the input authority.
-        "default": AgentConfig(samples=8000, data="uniform", hidden=(40,), target="acceleration",
-                               **_LEG_CONTROL),
-        "quick": AgentConfig(samples=3000, data="uniform", hidden=(24,), target="acceleration",
-                             train_options={"epochs": 1500}, **_LEG_CONTROL),
+        "default": _config(samples=8000, data="uniform", hidden=(40,), target="acceleration",
+                           **_LEG_CONTROL),
+        "quick": _config(samples=3000, data="uniform", hidden=(24,), target="acceleration",
+                         train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
-    # highway-env parking (issue 8): 40/40 episodes over 20 seeds (README, "Simulators nobody
-    # here wrote"). The target-tracking MPC stops in front of the spot or drives into a parked
-    # car (16/40): the nominal is a 60-step (12 s) trajectory optimised from 500 sampled
-    # piecewise-constant starts (the wide arc into the spot is not a local improvement of the
-    # direct approach), re-solved at every step with a one-step tube (the stage-wise tube of the
-    # car's position outgrows the lot over 60 steps), obstacle faces guarding its QPs.
-    # No cell path (planner="none"): the trajectory follows none, and the A* search exhausts its
-    # budget at 24 neurons and 10 obstacle boxes. 24 neurons: half the one-step error of 12; a
-    # 100x costlier input in the minimax game (the default gain turns a heading error into a
-    # 1.4 m/s speed tube within 5 steps).
+    # highway-env parking (README, "Results"; docs/experiments.md, "Parking"). The target-tracking
+    # MPC stops in front of the spot or drives into a parked car: the nominal is a 60-step (12 s)
+    # trajectory optimised from 500 sampled piecewise-constant starts (the wide arc into the spot
+    # is not a local improvement of the direct approach), re-solved at every step with a one-step
+    # tube (the stage-wise tube of the car's position outgrows the lot over 60 steps), obstacle
+    # faces guarding its QPs. No cell path (planner="none"): the trajectory follows none, and the
+    # A* search exhausts its budget at 24 neurons and 10 obstacle boxes. 24 neurons: half the
+    # one-step error of 12; a 100x costlier input in the minimax game (the default gain turns a
+    # heading error into a 1.4 m/s speed tube within 5 steps).
     "parking": {
-        "default": AgentConfig(samples=3000, hidden=(24,), target="delta", planner="none",
-                               train_options={"epochs": 400, "batch_size": 64},
-                               trajectory_samples=500, **_PARKING_CONTROL),
-        "quick": AgentConfig(samples=3000, hidden=(24,), target="delta", planner="none",
-                             train_options={"epochs": 200, "batch_size": 64},
-                             trajectory_samples=200, **_PARKING_CONTROL),
+        "default": _config(samples=3000, hidden=(24,), target="delta", planner="none",
+                           train_options={"epochs": 400, "batch_size": 64},
+                           trajectory_samples=500, **_PARKING_CONTROL),
+        "quick": _config(samples=3000, hidden=(24,), target="delta", planner="none",
+                         train_options={"epochs": 200, "batch_size": 64},
+                         trajectory_samples=200, **_PARKING_CONTROL),
     },
-    # dm_control swing-up (issue 8): the receding-horizon MPC (20 steps) never pumps energy, so
-    # the nominal is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then
-    # the tube-MPC catches and holds (agents.abstraction.control.trajectory; README, "Swing-up").
+    # dm_control swing-up: the receding-horizon MPC (20 steps) never pumps energy, so the nominal
+    # is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then the tube-MPC
+    # catches and holds (agents.abstraction.control.trajectory; docs/experiments.md, "Swing-up").
     # 64 neurons: the 16 of the pendulum preset leave a one-step error of 0.066 rad/s, close to
     # the 0.08 rad/s the torque can change per step, and every QP is infeasible.
     "swingup": {
-        "default": AgentConfig(samples=4000, hidden=(64,), target="acceleration", **_SWINGUP_CONTROL,
-                               train_options={"epochs": 10000, "lr": 3e-3}, **_PENDULUM_GAIN),
-        "quick": AgentConfig(samples=2000, hidden=(32,), target="acceleration", **_SWINGUP_CONTROL,
-                             train_options={"epochs": 2000, "lr": 3e-3}, **_PENDULUM_GAIN),
+        "default": _config(samples=4000, hidden=(64,), target="acceleration", **_SWINGUP_CONTROL,
+                           train_options={"epochs": 10000, "lr": 3e-3}, **_PENDULUM_GAIN),
+        "quick": _config(samples=2000, hidden=(32,), target="acceleration", **_SWINGUP_CONTROL,
+                         train_options={"epochs": 2000, "lr": 3e-3}, **_PENDULUM_GAIN),
     },
 }
 
 
 def preset(benchmark: str, name: str = "default", **overrides) -> AgentConfig:
-    """The agent configuration of ``benchmark`` under preset ``name``, with ``overrides``."""
+    """The agent configuration of ``benchmark`` under preset ``name``, with ``overrides`` (flat
+    names or sections, see :meth:`AgentConfig.replace`)."""
     if benchmark not in PRESETS:
         raise ValueError(f"no agent presets for benchmark {benchmark!r}; known: {sorted(PRESETS)}")
     if name not in PRESETS[benchmark]:
         raise ValueError(f"unknown preset {name!r}; choose from {sorted(PRESETS[benchmark])}")
-    return replace(PRESETS[benchmark][name], **overrides)
+    return PRESETS[benchmark][name].replace(**overrides)
+
+
+__all__ = ["AgentConfig", "DataConfig", "ModelConfig", "ErrorBoundConfig", "CellsConfig",
+           "PlanningConfig", "ControlConfig", "TrajectoryConfig", "PRESETS", "preset", "FLAT_NAMES"]

@@ -47,26 +47,7 @@ import numpy as np
 from ..geometry import lp
 from ..model.network import ReLUNetwork
 from ..geometry.polytope import ZERO_ROW, HPolytope, normalise_rows
-
-
-def pattern_key(pattern) -> str:
-    """Bit string of a pattern, as in the paper ("0100111001")."""
-    return (np.asarray(pattern, dtype=bool).view(np.uint8) + 48).tobytes().decode("ascii")
-
-
-def flipped_key(key: str, bits) -> str:
-    """``key`` with the characters at ``bits`` (a tuple of indices) flipped."""
-    if len(bits) == 1:
-        b = bits[0]
-        return key[:b] + ("0" if key[b] == "1" else "1") + key[b + 1:]
-    ch = list(key)
-    for b in bits:
-        ch[b] = "0" if ch[b] == "1" else "1"
-    return "".join(ch)
-
-
-def key_pattern(key: str) -> np.ndarray:
-    return np.frombuffer(key.encode(), dtype=np.uint8) == ord("1")
+from .keys import flipped_key, key_pattern, pattern_key
 
 
 class Cell:
@@ -239,6 +220,8 @@ class CellComplex:
         self._R = np.vstack(R) if R else np.zeros((0, d))
         self._r0 = np.concatenate(r0) if r0 else np.zeros(0)
         self.n_bits = k
+        self._hidden = list(zip(network.weights[:-1], network.biases[:-1]))
+        self._cell_by_bits: dict[bytes, Cell] = {}     # locate's cache, keyed by the bits' bytes
         # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
         # on D: they are never used to split (and never make a vertex degenerate)
         self._bit_const = np.full(k, -1, dtype=np.int8)
@@ -338,6 +321,32 @@ class CellComplex:
             rep[g[1:]] = False
         self._planes = (groups, flip, rep)
         return self._planes
+
+    def _point_bits(self, z: np.ndarray) -> np.ndarray:
+        """Pattern of one point z (1-D): the layers' pre-activations, then the region faces."""
+        o, bits = z, []
+        for W, b in self._hidden:
+            y = W @ o + b
+            bits.append(y >= 0.0)
+            o = np.maximum(y, 0.0)
+        bits.append(self._R @ z + self._r0 >= 0.0)
+        return np.concatenate(bits)
+
+    def locate(self, z) -> Cell | None:
+        """The cell holding z (clipped to D), or None where none is found: the hot path of the
+        mode-sequence rollouts. The pattern is looked up in a dict keyed by its bytes;
+        :meth:`cell_at` is asked only for a pattern not seen yet (it also resolves points on a
+        boundary between cells)."""
+        z = np.minimum(np.maximum(z, self.lower), self.upper)
+        key = self._point_bits(z).tobytes()
+        cell = self._cell_by_bits.get(key)
+        if cell is None:
+            try:
+                cell = self.cell_at(z)
+            except (ValueError, RuntimeError):
+                return None
+            self._cell_by_bits[key] = cell
+        return cell
 
     def bits_at(self, z) -> np.ndarray:
         """Pattern (neurons then region faces) of point(s) z."""

@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from agents.abstraction.planning.planner import pattern_of
+from ..cells.keys import key_pattern
 
 FORMAT = "na-control/weighted-automaton"
 VERSION = 1
@@ -134,7 +134,7 @@ class WeightedAutomaton:
 
     # ---------------------------------------------------------------- building
     def add_cell(self, key: str, labels: Iterable[str] = (), data: dict | None = None) -> AutomatonCell:
-        pattern_of(key)  # validates the key
+        key_pattern(key)  # validates the key
         cell = self.cells.get(key)
         if cell is None:
             cell = self.cells[key] = AutomatonCell(key)
@@ -173,7 +173,7 @@ class WeightedAutomaton:
         aut = cls(meta)
         keys = {k for e in weights for k in e} | set(extra_keys)
         for key in sorted(keys):
-            cell = complex_.cell(pattern_of(key))
+            cell = complex_.cell(key_pattern(key))
             if cell is None:
                 raise ValueError(f"cell {key} of the explored graph is empty in the complex")
             aut.add_cell(key, labels(cell) if labels is not None else (),

@@ -1,9 +1,9 @@
 """Transition costs d(S_i, S_{i+1}) between cells (section 4.3) and their edge cache.
 
 A *transition cost* is any callable ``cost(from_cell, to_cell) -> float``; ``math.inf`` marks an
-infeasible transition (the planners drop such edges). In the agent the cost is the optimal value of
-the transition QP (control issue); here live the geometric baseline and the cache that turns every
-evaluated edge into a weight of the weighted automaton (Def. 14).
+infeasible transition (the planners drop such edges). Here live the geometric baseline, the optimal
+value of the paper's transition QP (:class:`TransitionQPCost`, through the tube-MPC), and the cache
+that turns every evaluated edge into a weight of the weighted automaton (Def. 14).
 """
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import math
 from typing import Any, Iterable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
+
+from ..control.tube_mpc import TubeMPC, terminal_from_mode
 
 
 @runtime_checkable
@@ -138,3 +140,23 @@ class BoxDistanceHeuristic:
             raise ValueError(f"box has {self.low.size} coordinates, the cost measures {p.size}")
         q = p - np.minimum(np.maximum(p, self.low), self.high)      # p - clip(p, low, high)
         return math.sqrt(q.dot(q))
+
+
+class TransitionQPCost:
+    """Edge cost = optimal value of the paper's one-cell transition QP (33)-(34).
+
+    From the state part of the current cell's Chebyshev centre, stay in the current cell and end
+    with (x_N, u) in the next cell (shortest horizon up to N); inf when no horizon is feasible.
+    A relaxed solution (the next cell farther than N steps) counts with its penalised cost.
+    """
+
+    def __init__(self, mpc: TubeMPC, u_ref):
+        self.mpc, self.u_ref = mpc, np.asarray(u_ref, float)
+
+    def __call__(self, from_cell, to_cell) -> float:
+        n = self.mpc.n
+        x0 = from_cell.centre[:n]
+        x_ref = to_cell.centre[:n]
+        sol = self.mpc.solve_transition(x0, from_cell, terminal_from_mode(to_cell, self.mpc.gain(to_cell)),
+                                        x_ref, self.u_ref)
+        return float(sol.cost) if sol.ok and np.isfinite(sol.cost) else float("inf")
