@@ -248,13 +248,13 @@ def test_duplicate_rows_are_merged_without_changing_the_feasible_set():
     mpc = make_mpc(A, B, N=6, eps=0.01)
     term = terminal_box([0.2, -0.2], [0.4, 0.2])
     prob = mpc._problem([md] * 6, term, True, True)
-    assert prob["row_order"] is not None and prob["qp"].A.shape[0] < prob["G"].shape[0]
+    assert prob.row_order is not None and prob.qp.A.shape[0] < prob.G.shape[0]
     x0 = np.array([-0.5, 0.2])
-    GG = np.hstack([prob["G"], prob["Gx"]])
-    b_full = prob["g"] - prob["t0"] - prob["Gx"] @ x0
-    b_qp = np.minimum.reduceat(b_full[prob["row_order"]], prob["row_starts"])
-    GG_qp = GG[prob["row_order"][prob["row_starts"]]]
-    assert np.allclose(GG_qp[:, :prob["nv"]], prob["qp"].A, rtol=0, atol=0)
+    GG = np.hstack([prob.G, prob.Gx])
+    b_full = prob.g - prob.t0 - prob.Gx @ x0
+    b_qp = np.minimum.reduceat(b_full[prob.row_order], prob.row_starts)
+    GG_qp = GG[prob.row_order[prob.row_starts]]
+    assert np.allclose(GG_qp[:, :prob.nv], prob.qp.A, rtol=0, atol=0)
     assert np.unique(GG_qp, axis=0).shape[0] == GG_qp.shape[0]      # no duplicate left
     for i in range(GG.shape[0]):
         # each full row is a QP row with the same coefficients and no larger right-hand side

@@ -29,14 +29,24 @@ from typing import Callable
 
 import numpy as np
 
-from .tube_mpc import MPCSolution, Terminal, TubeMPC, affine_map, mode_key, reduce_zonotope
+from .status import Status
+from .tube import Terminal, affine_map, mode_key, reduce_zonotope
+from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["HybridController", "StepInfo"]
+__all__ = ["HybridController", "StepInfo", "feedback_input"]
+
+
+def feedback_input(u_bar, K, x, x_bar, u_low, u_high, tol: float = 1e-12):
+    """The hybrid law (31, 52), u = u_bar - K (x - x_bar) (u_bar alone without a gain K), clipped
+    to the input box [u_low, u_high]; returns (u, whether a component was clipped by > tol)."""
+    u = u_bar - K @ (x - x_bar) if K is not None else np.array(u_bar, float)
+    u_sat = np.minimum(np.maximum(u, u_low), u_high)
+    return u_sat, bool((np.abs(u_sat - u) > tol).any())
 
 
 @dataclass
 class StepInfo:
-    status: str                     # QP/solution status or fallback_shifted / fallback_hold
+    status: Status                  # the solution's status or FALLBACK_SHIFTED / FALLBACK_HOLD
     mode: object                    # key of the mode of step 0
     x_bar: np.ndarray               # nominal state used at this step
     u_bar: np.ndarray
@@ -193,14 +203,14 @@ class HybridController:
             # solve_transition found sol.horizon the shortest exact horizon: next step's shifted
             # problem misses the terminal constraint below sol.horizon - 1
             self._min_exact = sol.horizon - 1 if (
-                self._own_gain and self._goal["mode"] is not None and sol.status == "optimal") \
+                self._own_gain and self._goal["mode"] is not None and sol.status == Status.OPTIMAL) \
                 else None
         else:
             self.fallbacks += 1
             self._min_exact = None
             p, k = self.plan, self._plan_step + 1
             if p is not None and p.u_bar is not None and k < len(p.u_bar):
-                status = "fallback_shifted"
+                status = Status.FALLBACK_SHIFTED
                 self._plan_step = k
                 u_bar, x_next, md = p.u_bar[k], p.x_bar[k + 1], p.modes[k]
                 # the shifted plan's nominal is where the nominal would be: keep tracking it
@@ -210,15 +220,13 @@ class HybridController:
                 if x_bar_saved is None or not np.allclose(x_bar_saved, p.x_bar[k]):
                     self.E = np.zeros((self.mpc.n, 0))
             else:
-                status = "fallback_hold"
+                status = Status.FALLBACK_HOLD
                 u_bar = self._goal["u_ref"] if self.last_u is None else self.last_u
                 u_bar = np.clip(u_bar, self.u_low, self.u_high)
                 x_next, md, box = None, None, self._error_box()
                 self.plan = None
         K = self._gain(md) if md is not None else None
-        u = u_bar - K @ (x - self.x_bar) if K is not None else np.array(u_bar, float)
-        u_sat = np.minimum(np.maximum(u, self.u_low), self.u_high)
-        saturated = bool((np.abs(u_sat - u) > 1e-12).any())
+        u_sat, saturated = feedback_input(u_bar, K, x, self.x_bar, self.u_low, self.u_high)
         self.saturations += saturated
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
                         np.array(u_bar, float), np.array(box, float), saturated, reinit,

@@ -50,8 +50,10 @@ import time
 
 import numpy as np
 
-from .controller import StepInfo
-from .tube_mpc import MPCSolution, Terminal, TubeMPC, mode_key
+from .controller import StepInfo, feedback_input
+from .status import Status
+from .tube import Terminal, mode_key
+from .tube_mpc import MPCSolution, TubeMPC
 
 __all__ = ["rollout_cost", "optimise_trajectory", "sampled_starts", "optimise_multistart",
            "TrajectoryTracker"]
@@ -105,7 +107,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     U = np.clip(U[:N], mpc.u_low, mpc.u_high)
     J, modes, X, bad = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
     if modes is None:
-        return MPCSolution("infeasible", None, None, [], N, qp_status="no allowed mode at x0",
+        return MPCSolution(Status.INFEASIBLE, None, None, [], N, qp_status="no allowed mode at x0",
                            solve_time=time.perf_counter() - t_start)
     steps, costs, qp_solves, qp_it = [], [J], 0, 0
     for _ in range(max_iter):
@@ -142,7 +144,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
         qp_solves += 1
         if fixed.ok:    # a rollout through a barrier cell or out of the domain is no trajectory
             fixed.x_bar, fixed.u_bar, fixed.cost = X, U, J
-            fixed.status = "uncertified" if bad == 0 else "infeasible"
+            fixed.status = Status.UNCERTIFIED if bad == 0 else Status.INFEASIBLE
         final = fixed
     final.mode_iterations = len(steps)
     final.qp_solves, final.qp_iterations = qp_solves, qp_it
@@ -184,7 +186,7 @@ def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     for U in inits:
         s = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal, u_init=U,
                                 horizon=horizon, max_iter=max_iter)
-        rank = (not s.ok, s.status != "optimal", s.info.get("rollout_cost", np.inf))
+        rank = (not s.ok, s.status != Status.OPTIMAL, s.info.get("rollout_cost", np.inf))
         if best is None or rank < best[0]:
             best = (rank, s)
     s = best[1]
@@ -261,7 +263,7 @@ class TrajectoryTracker:
         reoptimised = False
         if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
             new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k, sample=False)
-            if new.status != "optimal" and self.sampling.get("samples"):
+            if new.status != Status.OPTIMAL and self.sampling.get("samples"):
                 new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k)
             self.reoptimisations += 1
             reoptimised = True
@@ -269,9 +271,7 @@ class TrajectoryTracker:
                 self.solution, self._offset, s, k = new, self.t, new, 0
         md = s.modes[k]
         K = self.mpc.gain(md)
-        u = s.u_bar[k] - K @ (x - s.x_bar[k])
-        u_sat = np.minimum(np.maximum(u, self.u_low), self.u_high)
-        saturated = bool((np.abs(u_sat - u) > 1e-12).any())
+        u_sat, saturated = feedback_input(s.u_bar[k], K, x, s.x_bar[k], self.u_low, self.u_high)
         info = StepInfo(s.status, mode_key(md), s.x_bar[k].copy(), s.u_bar[k].copy(),
                         s.tube_halfwidth[k].copy(), saturated, reoptimised,
                         time.perf_counter() - t0, s.horizon - k, False, 0, None)

@@ -1,5 +1,9 @@
 """Tube-MPC over a mode sequence: the transition problem (33)-(34), generalised across cells.
 
+(Over 500 lines: the horizon search and the mode-sequence iteration share the solver's caches of
+condensed QPs, gains, maps and cell rows, and the contract below; the QP itself is built in
+``condensed``, the sets in ``tube``.)
+
 A *mode* is any object with an affine map ``A (n x n), B (n x m), c (n,)`` (x+ = A x + B u + c)
 and a joint polytope H [x; u] <= h given as ``mode.polytope.A / mode.polytope.b`` (an HPolytope,
 e.g. a partition ``Cell``) or ``mode.H / mode.h``.  Modes are compared by ``mode.key`` if present,
@@ -84,104 +88,19 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .qp import DenseQP
+from .condensed import CondensedQP, condense
+from .status import SOLVED, Status
+from .tube import (Terminal, affine_map, joint_polytope, mode_key, mrpi_outer, reduce_zonotope,  # noqa: F401
+                   terminal_box, terminal_from_mode)
 
 __all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
            "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
 
 
-# ---------------------------------------------------------------- adapters
-def joint_polytope(mode):
-    """(H, h) of a mode's joint polytope H [x; u] <= h (HPolytope ``polytope.A/b`` or ``H/h``)."""
-    poly = getattr(mode, "polytope", None)
-    if poly is not None and hasattr(poly, "A"):
-        return np.asarray(poly.A, dtype=float), np.asarray(poly.b, dtype=float).ravel()
-    if hasattr(mode, "H"):
-        return np.asarray(mode.H, dtype=float), np.asarray(mode.h, dtype=float).ravel()
-    raise ValueError(f"mode {mode!r} has neither polytope.A/b nor H/h")
-
-
-def affine_map(mode):
-    """(A, B, c) of a mode: x+ = A x + B u + c (eq. 14/25)."""
-    return (np.asarray(mode.A, dtype=float), np.asarray(mode.B, dtype=float),
-            np.asarray(mode.c, dtype=float).ravel())
-
-
-def mode_key(mode):
-    k = getattr(mode, "key", None)
-    return k if k is not None else id(mode)
-
-
-@dataclass
-class Terminal:
-    """Terminal constraint: ``joint=False``: H x_N <= h;  ``joint=True``: H [x_N; u_N] <= h for some
-    u_N (the next cell).  ``gain``: error gain used for tightening a joint terminal (default: the
-    last step's).  ``key``: cache key."""
-
-    H: np.ndarray
-    h: np.ndarray
-    joint: bool = False
-    gain: np.ndarray | None = None
-    key: object = None
-    tighten: np.ndarray | None = None      # bool per row (True: tighten by the tube); None: all
-
-
-def terminal_from_mode(mode, gain=None, tighten=None) -> Terminal:
-    H, h = joint_polytope(mode)
-    return Terminal(H, h, True, gain, ("mode", mode_key(mode)), tighten)
-
-
-def terminal_box(low, high) -> Terminal:
-    low, high = np.asarray(low, float), np.asarray(high, float)
-    n = low.size
-    H = np.vstack([np.eye(n), -np.eye(n)])
-    h = np.concatenate([high, -low])
-    keep = np.isfinite(h)
-    return Terminal(H[keep], h[keep], False, None, ("box", low.tobytes(), high.tobytes()))
-
-
-# ---------------------------------------------------------------- zonotopes / mRPI
-def reduce_zonotope(G: np.ndarray, max_generators: int) -> np.ndarray:
-    """Outer order reduction (Girard): keep the longest generators, box the rest."""
-    n, q = G.shape
-    if q <= max_generators:
-        return G
-    keep = max(max_generators - n, 0)
-    aG = np.abs(G)
-    score = aG.sum(0) - aG.max(0)
-    order = np.argsort(-score)
-    box = aG[:, order[keep:]].sum(1)
-    return np.hstack([G[:, order[:keep]], np.diag(box)])
-
-
-def mrpi_outer(A_K: np.ndarray, eps: np.ndarray, a_max: float = 0.02, s_max: int = 200):
-    """Outer approximation of the minimal RPI set of e+ = A_K e + w, |w_j| <= eps_j (Rakovic 2005).
-
-    Returns (generators, a, s): Z = (1 - a)^{-1} sum_{k<s} A_K^k W as a zonotope; None if no s <= s_max
-    achieves A_K^s W within a W with a <= a_max (then use the stage-wise tube).
-    """
-    n = A_K.shape[0]
-    eps = np.asarray(eps, float)
-    W = np.diag(eps)
-    gens, M = [W], np.eye(n)
-    for s in range(1, s_max + 1):
-        M = A_K @ M
-        img = np.abs(M) @ eps
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(eps > 0, img / np.where(eps > 0, eps, 1.0),
-                             np.where(img > 1e-15, np.inf, 0.0))
-        a = float(ratio.max()) if n else 0.0
-        if a <= a_max:
-            G = np.hstack(gens) / (1.0 - a)
-            return G, a, s
-        gens.append(M @ W)
-    return None
-
-
 # ---------------------------------------------------------------- solution
 @dataclass
 class MPCSolution:
-    status: str                     # optimal | short_horizon | relaxed | infeasible | error
+    status: Status                  # see agents.abstraction.control.status
     x_bar: np.ndarray | None        # (Nt+1, n)
     u_bar: np.ndarray | None        # (Nt, m)
     modes: list
@@ -202,7 +121,7 @@ class MPCSolution:
 
     @property
     def ok(self) -> bool:
-        return self.status in ("optimal", "short_horizon", "relaxed", "uncertified")
+        return self.status in SOLVED
 
 
 def _mat(M, shape, name):
@@ -379,204 +298,6 @@ class TubeMPC:
         return None
 
     # ------------------------------------------------------------ condensed QP
-    def _build(self, modes, terminal, cell_constraints, soft, Zfix):
-        n, m = self.n, self.m
-        Nt = len(modes)
-        maps = [self._map(md) for md in modes]
-        Ks = [self.gain(md) for md in modes]
-        joint_T = terminal is not None and terminal.joint
-        nu = Nt * m + (m if joint_T else 0)
-        nv = nu + (1 if (soft and terminal is not None) else 0)
-        # prediction x_i = S_i x0 + T_i v + d_i
-        S = np.zeros((Nt + 1, n, n)); T = np.zeros((Nt + 1, n, nv)); d = np.zeros((Nt + 1, n))
-        S[0] = np.eye(n)
-        # error propagation Phi_i (applied to E_0) and W-part generators
-        Phi = np.zeros((Nt + 1, n, n)); Phi[0] = np.eye(n)
-        Wg = [np.zeros((n, 0))]
-        W = np.diag(self.eps)
-        for i, (A, B, c) in enumerate(maps):
-            if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
-                raise ValueError(f"mode {i} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
-                                 f"({n},{n}), ({n},{m}), ({n},)")
-            S[i + 1] = A @ S[i]
-            T[i + 1] = A @ T[i]
-            T[i + 1][:, i * m:(i + 1) * m] += B
-            d[i + 1] = A @ d[i] + c
-            AK = A - B @ Ks[i]
-            Phi[i + 1] = AK @ Phi[i]
-            Wg.append(W if self.tube == "one_step" else np.hstack([AK @ Wg[i], W]))
-        # cost
-        # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
-        Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
-        Fr = np.zeros((nv, n)); Fu = np.zeros((nv, m))
-        # constant part of J (33): sum_i ||S_i x0 + d_i - x_r||^2_{W_i}, as a quadratic in (x0, x_r)
-        cSS = np.zeros((n, n)); cSd = np.zeros(n); cSW = np.zeros((n, n)); cdW = np.zeros(n)
-        cdd = 0.0
-        for i in range(1, Nt + 1):
-            Wt = self.P if i == Nt else self.Q
-            TW = T[i].T @ Wt
-            Hc += TW @ T[i]
-            Fx += TW @ S[i]
-            fc += TW @ d[i]
-            Fr -= TW
-            SW = S[i].T @ Wt
-            cSS += SW @ S[i]; cSd += SW @ d[i]; cSW += SW
-            dW = Wt @ d[i]
-            cdW += dW; cdd += float(d[i] @ dW)
-        cWsum = (Nt - 1) * self.Q + self.P
-        for i in range(Nt + (1 if joint_T else 0)):
-            sl = slice(i * m, (i + 1) * m)
-            Hc[sl, sl] += self.R
-            Fu[sl] -= self.R
-        if nv > nu:
-            Hc[nu, nu] += self.soft_weight
-            fc[nu] += 0.5 * self.soft_weight
-        Hc, Fx, fc, Fr, Fu = 2 * Hc, 2 * Fx, 2 * fc, 2 * Fr, 2 * Fu
-        # constraints: rows (Gx_row, Gu_row) per step with tightening directions C (rows x n)
-        lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
-        lb_dirs = []  # (var index, K row, step) for input bounds
-        I = np.eye(n)
-        fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
-        domain = (np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
-                  np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), False, None)
-        # rows per step i: the cell of sigma_i (i < Nt, ``cell_constraints``), the domain (i > 0),
-        # the terminal set (i = Nt); each as (Hx, Hu, h, C) with C = (Hx - Hu K) * mask the
-        # tightening directions, then assembled for all steps at once below
-        blocks = []          # (Hx, Hu, h, C, step, kind: 0 cell, 1 domain, 2 terminal)
-        dom = (domain[0], domain[1], domain[2], domain[0])
-        for i in range(Nt + 1):
-            last = i == Nt
-            K = Ks[min(i, Nt - 1)]
-            if not last and cell_constraints:
-                blocks.append((*self._cell_block(modes[i], i, Ks[i]), i, 0))
-            if not last and self.guards is not None:    # also where they are not cell facets
-                blocks.append((*self._guard_block(modes[i], i, Ks[i]), i, 3))
-            if i > 0:
-                blocks.append((*dom, i, 1))
-            if last and terminal is not None:
-                Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
-                if terminal.joint:
-                    if Ht.shape[1] != n + m:
-                        raise ValueError("joint terminal polytope needs n + m columns")
-                    K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
-                    mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
-                    Hx, Hu = Ht[:, :n], Ht[:, n:]
-                else:
-                    if Ht.shape[1] != n:
-                        raise ValueError("state terminal polytope needs n columns")
-                    Hx, Hu, mask = Ht, np.zeros((Ht.shape[0], m)), None
-                Ci = Hx - Hu @ K
-                if mask is not None:
-                    Ci = Ci * mask[:, None]
-                blocks.append((Hx, Hu, ht, Ci, i, 2))
-            if i < Nt or joint_T:
-                lb_dirs.append((i, K))
-        blocks = [b for b in blocks if b[0].shape[0]]
-        if blocks:
-            Hx_all = np.vstack([b[0] for b in blocks])
-            Hu_all = np.vstack([b[1] for b in blocks])
-            h_all = np.concatenate([b[2] for b in blocks])
-            C = np.vstack([b[3] for b in blocks])
-            rstep = np.concatenate([np.full(b[0].shape[0], b[4]) for b in blocks])
-            kind = np.concatenate([np.full(b[0].shape[0], b[5]) for b in blocks])
-        else:
-            Hx_all, Hu_all, C = np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, n))
-            h_all, rstep, kind = np.zeros(0), np.zeros(0, int), np.zeros(0, int)
-        is_term = kind == 2
-        # x_i = S_i x0 + T_i v + d_i, so a row (hx, hu) of step i reads
-        # (hx T_i + hu at input block i [- slack]) v <= h - hx d_i - (hx S_i) x0
-        Gm = np.einsum("rj,rjk->rk", Hx_all, T[rstep])
-        hu_rows = np.flatnonzero(Hu_all.any(1))
-        if hu_rows.size:   # input block i (the terminal's u_N is block Nt)
-            cols = rstep[hu_rows, None] * m + np.arange(m)
-            Gm[hu_rows[:, None], cols] += Hu_all[hu_rows]
-        if nv > nu:
-            Gm[is_term, nu] -= 1.0
-        gm = h_all - np.einsum("rj,rj->r", Hx_all, d[rstep])
-        Gx = np.einsum("rj,rjk->rk", Hx_all, S[rstep])
-        # tightening of the general rows for E_0 = {0}, and per-row maps for E_0 != {0}
-        Wg_all = Wg
-        ones = np.ones(max(Nt * n, 1))
-        if Zfix is not None:
-            t0 = np.abs(C @ Zfix).sum(1)
-            M0 = None
-        else:
-            Wpad = np.zeros((Nt + 1, n, Nt * n))   # W-part generators of E_i, zero-padded
-            for i in range(1, Nt + 1):
-                Wpad[i, :, :Wg[i].shape[1]] = Wg[i]
-            t0 = np.abs(np.einsum("rj,rjk->rk", C, Wpad[rstep])) @ ones[:Nt * n]
-            M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
-        # input bounds: u_i in U tightened by h_E(K_j row)
-        Krows = []
-        for i, K in lb_dirs:
-            Krows.append((i, K))
-        if Zfix is not None:
-            box0 = np.tile(np.abs(Zfix).sum(1), (Nt + 1, 1))
-        else:
-            box0 = np.abs(Wpad) @ ones[:Nt * n]
-        if nv > nu:
-            lb[nu] = 0.0
-        KPhi = np.zeros((nu, n))
-        for i, K in Krows:
-            j = min(i, Nt)
-            sl = slice(j * m, (j + 1) * m)
-            if Zfix is not None:
-                ti = np.abs(K @ Zfix).sum(1)
-            else:
-                ti = np.abs(K @ Wg_all[i]) @ ones[:Wg_all[i].shape[1]]
-                KPhi[sl] = K @ Phi[i]
-            if not self.tighten_inputs:
-                ti = np.zeros_like(ti)
-                KPhi[sl] = 0.0
-            lb[sl] = self.u_low + ti
-            ub[sl] = self.u_high - ti
-        # The cost's terms free of the decision variables, so that ``cost`` is J of (33) itself
-        # (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum ||u_ref||^2_R
-        # over the input blocks = z' Cz z + cz' z + dd with z = (x0, x_ref, u_ref).
-        nR = Nt + (1 if joint_T else 0)
-        Cz = np.zeros((2 * n + m, 2 * n + m))
-        Cz[:n, :n] = cSS; Cz[:n, n:2 * n] = -2.0 * cSW; Cz[n:2 * n, n:2 * n] = cWsum
-        Cz[2 * n:, 2 * n:] = nR * self.R
-        cz = np.concatenate([2.0 * cSd, -2.0 * cdW, np.zeros(m)])
-        const = dict(dd=cdd)
-        # Rows equal in (G, Gx) (e.g. a cell's state bound and the domain wall on the same
-        # coordinate) bound the same affine function of (v, x0): the QP keeps one of each group,
-        # with the least right-hand side of the group at each solve (same feasible set).
-        order = starts = None
-        G_qp = Gm
-        if Gm.shape[0]:
-            # group equal rows by a projection on fixed irrational weights (a 1-D sort, much
-            # cheaper than np.unique(axis=0)); a collision of unequal rows (checked) falls back
-            GG = np.hstack([Gm, Gx])
-            proj = (GG * np.sqrt(np.arange(2.0, GG.shape[1] + 2.0))).sum(1)
-            _, first, inv = np.unique(proj, return_index=True, return_inverse=True)
-            if first.size < GG.shape[0] and not np.array_equal(GG, GG[first][inv.ravel()]):
-                _, first, inv = np.unique(GG, axis=0, return_index=True, return_inverse=True)
-            if first.size < Gm.shape[0]:
-                # groups in the order of their first row
-                rank = np.empty(first.size, int)
-                rank[np.argsort(first, kind="stable")] = np.arange(first.size)
-                inv = rank[inv.ravel()]
-                order = np.argsort(inv, kind="stable")
-                starts = np.searchsorted(inv[order], np.arange(first.size))
-                G_qp = Gm[order[starts]]
-        # E_0 != {0}: one stacked map (n columns) to the row tightenings (M0), the input-bound
-        # tightenings (KPhi, one row per variable) and the tube half-widths (Phi), so a solve
-        # turns E_0's generators G0 into all three with one product: |Mall G0| 1.
-        Mall = None
-        if Zfix is None:
-            KPhi_v = np.zeros((nv, n)); KPhi_v[:nu] = KPhi
-            Mall = np.vstack([M0, KPhi_v, Phi.reshape(-1, n)])
-        return dict(qp=DenseQP(Hc, G_qp, solver=self.solver), row_order=order, row_starts=starts,
-                    Mall=Mall, nrows=Gm.shape[0], is_cell=kind == 0, is_term=is_term,
-                    Fxr=np.hstack([Fx, Fr]), g_t0=gm - t0,
-                    const=const, Cz=Cz, cz=cz,
-                    F=np.hstack([Fx, Fr, Fu]),
-                    S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
-                    lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
-                    Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
-                    lb=lb, ub=ub, fixed=Zfix is not None, Zfix=Zfix, joint_T=joint_T, Ks=Ks)
-
     @staticmethod
     def _key(mode_keys, terminal, cell_constraints, soft):
         """QP cache key: the mode sequence, the terminal set and the two flags (not x0, the
@@ -585,13 +306,13 @@ class TubeMPC:
                 None if terminal is None else (terminal.key if terminal.key is not None else id(terminal)),
                 bool(cell_constraints), bool(soft))
 
-    def _problem(self, modes, terminal, cell_constraints, soft, key=None):
+    def _problem(self, modes, terminal, cell_constraints, soft, key=None) -> CondensedQP:
         if key is None:
             key = self._key(tuple(mode_key(md) for md in modes), terminal, cell_constraints, soft)
         prob = self._cache.get(key)
         if prob is None:
             Zfix = self._use_fixed(modes)
-            prob = self._build(modes, terminal, cell_constraints, soft, Zfix)
+            prob = condense(self, modes, terminal, cell_constraints, soft, Zfix)
             if len(self._cache) >= self._max_cache:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = prob
@@ -632,36 +353,36 @@ class TubeMPC:
         """``solve`` on a built problem with checked vectors (G0: ``_error_gens``).  With
         ``finish=False`` only the status and the terminal slack are filled in (the horizon search
         needs no more); ``_finish`` completes the solution it keeps."""
-        nv, nu = prob["nv"], prob["nu"]
-        lb, ub = prob["lb0"], prob["ub0"]
+        nv, nu = prob.nv, prob.nu
+        lb, ub = prob.lb0, prob.ub0
         box_add = None
-        if G0 is not None and not prob["fixed"]:
+        if G0 is not None and not prob.fixed:
             # support values of E_0 = G0 B_inf in every direction at once: rows, inputs, tube
             # (a product with ones: numpy's sum over a short last axis is several times slower)
-            sup = np.abs(prob["Mall"] @ G0) @ np.ones(G0.shape[1])
-            r = prob["nrows"]
-            t = prob["t0"] + sup[:r]
+            sup = np.abs(prob.Mall @ G0) @ np.ones(G0.shape[1])
+            r = prob.nrows
+            t = prob.t0 + sup[:r]
             ti = sup[r:r + nv]
             lb, ub = lb + ti, ub - ti
             box_add = sup[r + nv:]
-            b = prob["g"] - t - prob["Gx"] @ x0
+            b = prob.g - t - prob.Gx @ x0
         else:
-            t = prob["t0"]
-            b = prob["g_t0"] - prob["Gx"] @ x0
-        f = prob["Fxr"] @ np.concatenate([x0, x_ref]) + prob["Fu"] @ u_ref + prob["fc"]
+            t = prob.t0
+            b = prob.g_t0 - prob.Gx @ x0
+        f = prob.Fxr @ np.concatenate([x0, x_ref]) + prob.Fu @ u_ref + prob.fc
         sol_b = b
-        if prob["row_order"] is not None:
-            b = np.minimum.reduceat(b[prob["row_order"]], prob["row_starts"])
-        res = prob["qp"].solve(f, b, lb, ub, x0=warm)
-        sol = MPCSolution(res.status if not res.ok else "optimal", None, None, modes, prob["Nt"],
-                          tightening=t, row_step=prob["rstep"], qp_iterations=res.iterations,
+        if prob.row_order is not None:
+            b = np.minimum.reduceat(b[prob.row_order], prob.row_starts)
+        res = prob.qp.solve(f, b, lb, ub, x0=warm)
+        sol = MPCSolution(Status(res.status) if not res.ok else Status.OPTIMAL, None, None, modes, prob.Nt,
+                          tightening=t, row_step=prob.rstep, qp_iterations=res.iterations,
                           qp_solves=1, qp_status=res.status)
         if res.ok:
             v = res.x
             sol.terminal_slack = float(v[nu]) if nv > nu else 0.0
             sol.terminal_reached = terminal is not None and sol.terminal_slack <= self.terminal_tol
             if nv > nu and sol.terminal_slack > self.terminal_tol:
-                sol.status = "relaxed"
+                sol.status = Status.RELAXED
             sol.info["v"] = v
         sol.info["_objective"] = res.objective
         sol.info["_box_add"] = box_add
@@ -673,8 +394,8 @@ class TubeMPC:
 
     def _finish(self, sol, prob, x0, x_ref, u_ref):
         """Tube cross-sections, nominal trajectory, inputs and the cost J of (33) of a solve."""
-        Nt, nu, m = prob["Nt"], prob["nu"], self.m
-        box = prob["box0"]
+        Nt, nu, m = prob.Nt, prob.nu, self.m
+        box = prob.box0
         box_add = sol.info.pop("_box_add", None)
         sol.info.pop("_b", None)
         if box_add is not None:
@@ -683,11 +404,11 @@ class TubeMPC:
         objective = sol.info.pop("_objective", np.inf)
         v = sol.info.get("v")
         if sol.ok and v is not None:
-            sol.x_bar = (prob["S2"] @ x0 + prob["T2"] @ v + prob["d2"]).reshape(Nt + 1, self.n)
+            sol.x_bar = (prob.S2 @ x0 + prob.T2 @ v + prob.d2).reshape(Nt + 1, self.n)
             sol.u_bar = v[:Nt * m].reshape(Nt, m)
-            sol.u_terminal = v[Nt * m:nu] if prob["joint_T"] else None
+            sol.u_terminal = v[Nt * m:nu] if prob.joint_T else None
             z = np.concatenate([x0, x_ref, u_ref])
-            sol.cost = float(objective + z @ (prob["Cz"] @ z) + prob["cz"] @ z + prob["const"]["dd"])
+            sol.cost = float(objective + z @ (prob.Cz @ z) + prob.cz @ z + prob.dd)
 
     # ------------------------------------------------------------ paper form with horizon search
     def solve_transition(self, x0, mode, terminal: Terminal, x_ref=None, u_ref=None,
@@ -730,14 +451,14 @@ class TubeMPC:
             hi, lo, step = k + 1, lo_known, 1        # hi exact; lo inexact (0: none found)
             while hi - step > lo:
                 s2 = run(hi - step)
-                if s2.status != "optimal":
+                if s2.status != Status.OPTIMAL:
                     lo = hi - step
                     break
                 best, hi, step = s2, hi - step, 2 * step
             while hi - lo > 1:
                 mid = (lo + hi) // 2
                 s2 = run(mid)
-                if s2.status == "optimal":
+                if s2.status == Status.OPTIMAL:
                     best, hi = s2, mid
                 else:
                     lo = mid
@@ -745,9 +466,9 @@ class TubeMPC:
 
         best = None
         s = run(h)
-        if s.status == "optimal":
+        if s.status == Status.OPTIMAL:
             best = walk_down(h - 1, s)
-        elif s.status == "relaxed":
+        elif s.status == Status.RELAXED:
             # Slack > 0 at h has two causes: the next cell is out of reach in h steps (slack falls
             # with the horizon: lengthen), or the tube, growing with the step index, has made the
             # terminal step unreachable (slack rises with the horizon: shorten).  Lengthen while
@@ -755,7 +476,7 @@ class TubeMPC:
             prev = s
             for k in range(h + 1, N + 1):
                 s2 = run(k)
-                if s2.status == "optimal":
+                if s2.status == Status.OPTIMAL:
                     best = s2
                     break
                 if not s2.ok or s2.terminal_slack > prev.terminal_slack + self.terminal_tol:
@@ -765,25 +486,25 @@ class TubeMPC:
                 prev = s
                 for k in range(h - 1, 0, -1):
                     s2 = run(k)
-                    if s2.status == "optimal":
+                    if s2.status == Status.OPTIMAL:
                         best = walk_down(k - 1, s2)
                         break
                     if not s2.ok or s2.terminal_slack > prev.terminal_slack + self.terminal_tol:
                         break
                     prev = s2
             if best is None:  # no exact horizon: the relaxed one closest to the terminal set
-                relaxed = [r for r, _ in results.values() if r.status == "relaxed"]
+                relaxed = [r for r, _ in results.values() if r.status == Status.RELAXED]
                 best = min(relaxed, key=lambda r: (r.terminal_slack, -r.horizon))
         else:  # infeasible at h: the state must leave sooner
             for k in range(h - 1, 0, -1):
                 s2 = run(k)
                 if s2.ok:
-                    best = walk_down(k - 1, s2) if s2.status == "optimal" else s2
+                    best = walk_down(k - 1, s2) if s2.status == Status.OPTIMAL else s2
                     break
         if best is None:
             best = s
         self._finish(best, results[best.horizon][1], x0, x_ref, u_ref)
-        if best.status == "optimal" and best.horizon < N:
+        if best.status == Status.OPTIMAL and best.horizon < N:
             best.info["shortened"] = True
         best.qp_solves = len(results)
         best.qp_iterations = sum(r.qp_iterations for r, _ in results.values())
@@ -794,11 +515,11 @@ class TubeMPC:
     def _extra_rows_inactive(prob, sol, terminal_rows: bool, tol: float = 1e-9) -> bool:
         """Whether the cell rows (and with ``terminal_rows`` the terminal rows) of a solved
         problem all hold with slack > tol at its solution (so none is active)."""
-        extra = prob["is_cell"] | prob["is_term"] if terminal_rows else prob["is_cell"]
+        extra = prob.is_cell | prob.is_term if terminal_rows else prob.is_cell
         if not extra.any():
             return True
         v = sol.info["v"]
-        slack = sol.info["_b"][extra] - prob["G"][extra] @ v
+        slack = sol.info["_b"][extra] - prob.G[extra] @ v
         return bool((slack > tol * (1.0 + np.abs(sol.info["_b"][extra]))).all())
 
     # ------------------------------------------------------------ mode-sequence iteration
@@ -852,7 +573,7 @@ class TubeMPC:
         modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
         first_modes = modes
         if modes is None:
-            return MPCSolution("infeasible", None, None, [], N, qp_status="no mode at x0",
+            return MPCSolution(Status.INFEASIBLE, None, None, [], N, qp_status="no mode at x0",
                                solve_time=time.perf_counter() - t_start)
         G0 = self._error_gens(error_set)
         # Shortcut, same result as the iteration below: solve the final QP of the initial modes
@@ -922,8 +643,8 @@ class TubeMPC:
                                        cell_constraints=True, terminal_soft=terminal is not None)
                     qp_solves += 1; qp_it += final.qp_iterations
                 if final.ok:
-                    if k < N and final.status == "optimal":
-                        final.status = "short_horizon"
+                    if k < N and final.status == Status.OPTIMAL:
+                        final.status = Status.SHORT_HORIZON
                     elif k < N:
                         final.info["short"] = True
                     break

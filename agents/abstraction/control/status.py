@@ -1,0 +1,42 @@
+"""The statuses of QP solves, tube-MPC solutions and control steps, as one enum.
+
+Members compare equal to their string values (``Status.OPTIMAL == "optimal"``) and are written
+to JSON as those strings, so logs and results files read as plain words.
+
+QP (``qp.QPResult.status``): OPTIMAL, INFEASIBLE, UNBOUNDED, MAX_ITER, INACCURATE, ERROR.
+Tube-MPC solution (``tube_mpc.MPCSolution.status``; ``ok`` for the first four):
+
+* OPTIMAL -- the QP was solved as posed (terminal set met exactly where there is one);
+* SHORT_HORIZON -- solved over a shortened horizon (the full one was infeasible);
+* RELAXED -- solved with the terminal constraint softened and slack > 0 (only a cost then);
+* UNCERTIFIED -- a trajectory whose inputs and rollout are kept although the cell-constrained QP
+  failed (consistent with the model, but not kept in its cells with the tube's margins);
+* a QP failure (INFEASIBLE, ...).
+
+Control step (``controller.StepInfo.status``): a solution's status, or FALLBACK_SHIFTED (the
+previous plan shifted by one step) / FALLBACK_HOLD (the reference input or the last action held).
+"""
+from __future__ import annotations
+
+from enum import Enum
+
+
+class Status(str, Enum):
+    OPTIMAL = "optimal"
+    SHORT_HORIZON = "short_horizon"
+    RELAXED = "relaxed"
+    UNCERTIFIED = "uncertified"
+    INFEASIBLE = "infeasible"
+    UNBOUNDED = "unbounded"
+    MAX_ITER = "max_iter"
+    INACCURATE = "inaccurate"
+    ERROR = "error"
+    FALLBACK_SHIFTED = "fallback_shifted"
+    FALLBACK_HOLD = "fallback_hold"
+
+    def __str__(self) -> str:       # the value, as for enum.StrEnum (Python >= 3.11)
+        return self.value
+
+
+SOLVED = frozenset({Status.OPTIMAL, Status.SHORT_HORIZON, Status.RELAXED, Status.UNCERTIFIED})
+"""Solution statuses with a usable nominal (``MPCSolution.ok``)."""
