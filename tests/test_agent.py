@@ -166,3 +166,11 @@ def test_trajectory_restart_replaces_a_nominal_that_runs_out_outside_the_target(
         else len(log)
     assert handover > first and all(e["nominal"] == "trajectory" for e in log[:handover])
     assert rec.success
+
+
+def test_waypoint_route_survives_a_resized_tube(pendulum_agent):
+    """set_disturbance_bound rebuilds the controller, not the route along the plan."""
+    _, agent, _ = pendulum_agent
+    route, regions = agent.route, list(agent.route.regions)
+    agent.set_disturbance_bound(np.asarray(agent.report["disturbance_bound"], float))
+    assert agent.route is route and route.regions == regions and regions

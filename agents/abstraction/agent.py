@@ -220,6 +220,13 @@ class AbstractionAgent:
         self.labels = label_cells(self.complex, task, initial_input=self.u_ref)
         self._gains: dict = {}          # per neuron pattern; kept when the tube is re-sized
         self._build_controller()
+        # the waypoints along the plan: built once, kept when the tube is re-sized
+        ratio = cfg.planning.position_weight_ratio
+        obstacle_bits = np.concatenate(self.safety.obstacle_bits).astype(int) \
+            if self.safety.obstacle_bits else np.zeros(0, int)
+        goal_dims = np.flatnonzero(np.diag(self.Q) < ratio * np.diag(self.Q).max())
+        self.route = WaypointRoute(self.complex, obstacle_bits, self.x_goal, self.u_ref, goal_dims,
+                                   self._plan)
 
     def set_disturbance_bound(self, bound) -> None:
         """Re-size the tube for another disturbance level (Table 3's small/medium/large tubes):
@@ -283,11 +290,6 @@ class AbstractionAgent:
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
             raise ValueError(f"unknown edge_cost {cfg.planning.edge_cost!r}; expected 'geometric' or 'qp'")
-        obstacle_bits = np.concatenate(self.safety.obstacle_bits).astype(int) \
-            if self.safety.obstacle_bits else np.zeros(0, int)
-        goal_dims = np.flatnonzero(np.diag(self.Q) < ratio * np.diag(self.Q).max())
-        self.route = WaypointRoute(self.complex, obstacle_bits, self.x_goal, self.u_ref, goal_dims,
-                                   self._plan)
 
     def _build_tracker(self, gain) -> TrajectoryTracker:
         """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.control.trajectory):
