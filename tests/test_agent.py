@@ -174,3 +174,27 @@ def test_waypoint_route_survives_a_resized_tube(pendulum_agent):
     route, regions = agent.route, list(agent.route.regions)
     agent.set_disturbance_bound(np.asarray(agent.report["disturbance_bound"], float))
     assert agent.route is route and route.regions == regions and regions
+
+
+def test_preflight_diagnosis_passes_then_fails_when_eps_exceeds_the_input_authority(pendulum_agent):
+    from agents.abstraction.control.status import CERTIFIED
+    env, agent, _ = pendulum_agent
+    d = agent.report["diagnosis"]
+    assert d["certifiable"] and d["reasons"] == [] and set(d["first_step"]) == {"optimal"}
+    bound = np.asarray(agent.report["disturbance_bound"], float)
+    authority = np.asarray(d["authority"])
+    try:
+        with pytest.warns(RuntimeWarning, match="no certified tube"):
+            agent.set_disturbance_bound(np.array([0.0, 1.5 * authority[1]]))
+        bad = agent.report["diagnosis"]
+        assert not bad["certifiable"] and bad["epsilon_ratio"][1] > 1
+        assert any("input authority in theta_dot" in r for r in bad["reasons"])
+        # the controller cannot certify a step: best effort, never an input outside the box
+        run_episode(env, agent, seed=5, success_kind="reach_and_hold", max_steps=60)
+        log = agent.episode_log()
+        assert not any(s["status"] in CERTIFIED for s in log)
+        u = np.array([s["u"] for s in log])
+        assert np.all(u >= env.action_space.low) and np.all(u <= env.action_space.high)
+    finally:
+        agent.set_disturbance_bound(bound)
+    assert agent.report["diagnosis"]["certifiable"]

@@ -164,3 +164,61 @@ def test_bad_input():
     ctrl.set_transition(modes=[mode])
     with pytest.raises(ValueError):
         ctrl.step(np.array([np.nan, 0.0]))
+
+
+def _best_effort_setup(eps):
+    """The double integrator with a tube too wide for any certified step (the stage-wise tube of
+    ``eps`` empties the domain within the horizon), its best-effort MPC (no tube), one cell."""
+    A, B, c = double_integrator()
+    H, h = box([-1.0, -0.8, -1.0], [1.0, 0.8, 1.0])
+    mode = Mode(A, B, c, H, h, "m")
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    kw = dict(horizon=8, x_low=[-1.0, -0.8], x_high=[1.0, 0.8], u_low=[-1.0], u_high=[1.0],
+              gain=K)
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), w_bound=eps, **kw)
+    relaxed = TubeMPC(np.eye(2), 0.1 * np.eye(1), w_bound=np.zeros(2), tighten_inputs=False, **kw)
+    lo, hi = np.array([-1.0, -0.8, -1.0]), np.array([1.0, 0.8, 1.0])
+    locate = lambda z: mode if np.all(H @ np.clip(z, lo, hi) <= h + 1e-9) else None  # noqa: E731
+    return mode, mpc, relaxed, locate
+
+
+def _closed_loop(ctrl, x, steps=40):
+    A, B, c = double_integrator()
+    statuses, xs, us = [], [x], []
+    for _ in range(steps):
+        u, info = ctrl.step(x)
+        statuses.append(info.status)
+        us.append(u)
+        x = A @ x + B @ u + c
+        xs.append(x)
+    return statuses, np.array(xs), np.array(us)
+
+
+def test_best_effort_keeps_the_domain_where_no_certified_step_exists():
+    from agents.abstraction.control.status import CERTIFIED, Status
+    mode, mpc, relaxed, locate = _best_effort_setup(np.array([0.2, 0.2]))
+    x0 = np.array([0.5, 0.5])                       # moving towards the wall x1 = 1
+    ctrl = HybridController(mpc, reinit="always", best_effort=relaxed)
+    ctrl.set_transition(locate=locate, x_ref=[1.5, 0.0])     # a reference beyond the wall
+    statuses, xs, us = _closed_loop(ctrl, x0)
+    assert set(statuses) == {Status.BEST_EFFORT}
+    assert not CERTIFIED & set(statuses)
+    assert np.all(np.abs(us) <= 1.0)
+    assert np.all(xs[:, 0] <= 1.0 + 1e-6) and np.all(np.abs(xs[:, 1]) <= 0.8 + 1e-6)   # QP tolerance
+    # the blind hold of the same step drives through the wall
+    hold = HybridController(mpc, reinit="always")
+    hold.set_transition(locate=locate, x_ref=[1.5, 0.0])
+    statuses, xs, _ = _closed_loop(hold, x0)
+    assert statuses[0] == Status.FALLBACK_HOLD and xs[:, 0].max() > 1.0
+
+
+def test_gain_fallback_where_no_best_effort_qp_exists():
+    from agents.abstraction.control.status import Status
+    mode, mpc, relaxed, locate = _best_effort_setup(np.array([0.2, 0.2]))
+    ctrl = HybridController(mpc, reinit="always", best_effort=relaxed)
+    ctrl.set_transition(locate=locate, x_ref=[0.0, 0.0])
+    x = np.array([0.99, 0.8])         # too fast to stop before the wall: no feasible nominal
+    u, info = ctrl.step(x)
+    K = mpc.gain(mode)
+    assert info.status == Status.FALLBACK_GAIN
+    assert np.allclose(u, np.clip(-K @ x, -1.0, 1.0)) and abs(u[0]) <= 1.0

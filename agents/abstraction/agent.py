@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,7 @@ from scipy.optimize import lsq_linear
 
 from .config import AgentConfig
 from .control.controller import HybridController
+from .control.diagnosis import Diagnosis, diagnose
 from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost, TransitionQPCost
 from .cells.labels import label_cells
 from .control.minimax import robust_gain
@@ -182,7 +184,52 @@ class AbstractionAgent:
             "timing": timing, "plan": self._plan_summary(),
             "trajectory": self._trajectory_summary(), "seed": self.seed,
         }
+        self._report_diagnosis()
         return self
+
+    # ------------------------------------------------------------------ pre-flight diagnosis
+    def diagnose(self, starts: int = 5) -> Diagnosis:
+        """Can a certified tube exist with this eps (``control.diagnosis``)? Checked at the
+        task's initial state and ``starts - 1`` seeded points of its initial set: the input
+        authority of the initial and goal cells against eps, the tightened input box over the
+        horizon, and whether the first step is certified (for ``tracking="trajectory"``: the
+        optimised trajectory's status)."""
+        from ..evaluation import initial_states
+
+        task = self.task
+        if self.config.control.tracking == "trajectory":
+            first = [self.trajectory.status if self.trajectory is not None else "none"]
+        else:
+            first = [self._first_step_status(x0) for x0 in initial_states(self.env, starts, self.seed)]
+        z0 = np.concatenate([np.asarray(task.initial_state, float), self.u_ref])
+        cells = [c for c in (self.complex.locate(z0),
+                             self.complex.locate(np.concatenate([self.x_goal, self.u_ref])))
+                 if c is not None]
+        K = self._gain(cells[0]) if cells else None
+        return diagnose(self.epsilon, cells, task.action_low, task.action_high, first,
+                        names=task.state_names or None, K=K, horizon=self.config.control.horizon,
+                        tighten_inputs=self.safety.tighten_inputs)
+
+    def _first_step_status(self, x0):
+        """Status of the controller's first step from x0 (a fresh controller, and the waypoint
+        route as it was: a start off the route would re-plan it)."""
+        r = self.route
+        kept = (list(r.regions), list(r.boxes), r.replans)
+        x_ref, u_ref = self._reference(x0)
+        r.regions, r.boxes, r.replans = kept
+        ctrl = HybridController(self.mpc, reinit=self.config.control.reinit)
+        ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
+                            u_ref=u_ref)
+        return ctrl.step(x0)[1].status
+
+    def _report_diagnosis(self) -> None:
+        """The diagnosis into ``report["diagnosis"]``, with a warning when it fails."""
+        d = self.diagnose()
+        self.report["diagnosis"] = d.to_dict()
+        if not d.certifiable:
+            warnings.warn(f"{self.task.name}: no certified tube at the start ({d.summary}); the "
+                          "controller runs in its best-effort mode where no certified step "
+                          "exists", RuntimeWarning, stacklevel=3)
 
     def _precompute_gains(self, plan) -> None:
         """Minimax gains (35)-(49) of the plan's cells, offline: each costs a gamma bisection and
@@ -208,7 +255,6 @@ class AbstractionAgent:
     def _build_abstraction(self):
         """Cells, labels, references, gains and the controller for the trained network."""
         cfg, task = self.config, self.task
-        n, m = task.n_state, task.n_action
         regions = [task.target.as_polytope()] + [o.as_polytope() for o in task.obstacles]
         lower = np.concatenate([task.state_low, task.action_low])
         upper = np.concatenate([task.state_high, task.action_high])
@@ -242,6 +288,7 @@ class AbstractionAgent:
             s = self.trajectory
             self.trajectory = self._tracker.optimise(s.x_bar[0], u_init=s.u_bar)
             self.report["trajectory"] = self._trajectory_summary()
+        self._report_diagnosis()
 
     def _build_controller(self):
         """Weights, per-cell minimax gains, the safety policy, the tube-MPC and the hybrid
@@ -275,7 +322,12 @@ class AbstractionAgent:
                            w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn)
-        self._controller = HybridController(self.mpc, reinit=ctl.reinit)
+        best_effort = TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
+                              x_high=task.state_high, u_low=task.action_low,
+                              u_high=task.action_high, w_bound=np.zeros(n), gain=gain,
+                              P=ctl.terminal_factor * self.Q, tighten_inputs=False,
+                              guards=self.safety.guard_fn) if ctl.best_effort else None
+        self._controller = HybridController(self.mpc, reinit=ctl.reinit, best_effort=best_effort)
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
         ratio = cfg.planning.position_weight_ratio

@@ -81,6 +81,8 @@ class ControlConfig:
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety"
                                         # (agents.abstraction.control.safety)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in every QP
+    best_effort: bool = True            # no certified step: a tube-free QP with hard domain/guard
+                                        # rows, else a stabilising gain (False: hold the last input)
 
 
 @dataclass(frozen=True)

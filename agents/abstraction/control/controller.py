@@ -13,8 +13,14 @@ Scheme (tube-MPC with a propagated nominal):
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
-  (status "fallback_shifted"); when it is used up, u_ref (or the last action) clipped to the input
-  box (status "fallback_hold"), and the nominal is re-initialised at the next step.  Never raises.
+  (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``, a tube-free
+  MPC of the same weights): its QP over the rolled-out cells with the domain, the input box and the
+  obstacle guards hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon,
+  then one step), status BEST_EFFORT; if that has no solution either, a stabilising gain toward the
+  reference, u = u_ref - K (x - x_ref) with the gain of the cell holding (x, u_ref), clipped to the
+  input box (FALLBACK_GAIN). Without ``best_effort`` (or where no cell holds the state), u_ref or
+  the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
+  re-initialised at the next step.  Never raises.
 * Saturation: u is clipped to [u_low, u_high]; ``saturations`` counts the steps where it happened.
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
@@ -66,10 +72,13 @@ class HybridController:
     mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
     MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
+    best_effort: a TubeMPC (the same weights and boxes, ``w_bound=0``) for the best-effort mode, or
+    None (module docstring).
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
-                 max_generators: int | None = None, tube_tol: float = 1e-9):
+                 max_generators: int | None = None, tube_tol: float = 1e-9,
+                 best_effort: TubeMPC | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         self.mpc = mpc
@@ -91,6 +100,7 @@ class HybridController:
         self.reinit = reinit
         self.max_generators = max_generators or 8 * n
         self.tube_tol = tube_tol
+        self.best_effort = best_effort
         self._goal: dict = {}
         self._AK: dict = {}                   # mode key -> A - B K_e
         self._W = np.diag(mpc.eps)            # generators of W
@@ -171,6 +181,25 @@ class HybridController:
                                           current_mode=cur)
         return sol
 
+    def _without_solution(self, x):
+        """(status, u_bar, mode) when neither a solution nor a shifted plan exists: the
+        best-effort QP, the stabilising gain, or the hold (module docstring). ``u_bar`` is applied
+        as it is (the nominal is reset to x, so the feedback term is zero; ``mode`` is None for
+        the gain and the hold)."""
+        g = self._goal
+        if self.best_effort is not None and g.get("locate") is not None:
+            for N in dict.fromkeys((self.best_effort.N, 1)):
+                sol = self.best_effort.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"],
+                                                     g["u_ref"], horizon=N)
+                if sol.status == Status.BEST_EFFORT:
+                    return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]
+            md = g["locate"](np.concatenate([x, g["u_ref"]]))
+            if md is not None:
+                u = g["u_ref"] - self._gain(md) @ (x - g["x_ref"])
+                return Status.FALLBACK_GAIN, np.clip(u, self.u_low, self.u_high), None
+        u_bar = g["u_ref"] if self.last_u is None else self.last_u
+        return Status.FALLBACK_HOLD, np.clip(u_bar, self.u_low, self.u_high), None
+
     # ------------------------------------------------------------ step
     def step(self, x):
         """One control step at measured state x -> (u, StepInfo).  Never raises on solver failure."""
@@ -220,10 +249,8 @@ class HybridController:
                 if x_bar_saved is None or not np.allclose(x_bar_saved, p.x_bar[k]):
                     self.E = np.zeros((self.mpc.n, 0))
             else:
-                status = Status.FALLBACK_HOLD
-                u_bar = self._goal["u_ref"] if self.last_u is None else self.last_u
-                u_bar = np.clip(u_bar, self.u_low, self.u_high)
-                x_next, md, box = None, None, self._error_box()
+                status, u_bar, md = self._without_solution(x)
+                x_next, box = None, self._error_box()
                 self.plan = None
         K = self._gain(md) if md is not None else None
         u_sat, saturated = feedback_input(u_bar, K, x, self.x_bar, self.u_low, self.u_high)

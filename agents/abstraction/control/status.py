@@ -13,8 +13,17 @@ Tube-MPC solution (``tube_mpc.MPCSolution.status``; ``ok`` for the first four):
   failed (consistent with the model, but not kept in its cells with the tube's margins);
 * a QP failure (INFEASIBLE, ...).
 
-Control step (``controller.StepInfo.status``): a solution's status, or FALLBACK_SHIFTED (the
-previous plan shifted by one step) / FALLBACK_HOLD (the reference input or the last action held).
+* BEST_EFFORT -- the best-effort QP (``TubeMPC.solve_relaxed`` of a tube-free MPC): the nominal
+  keeps the domain, the input box and the obstacle guards as hard rows, its cell rows dropped;
+  no tube, so nothing is certified.
+
+Control step (``controller.StepInfo.status``): a solution's status, or, when no solution exists,
+FALLBACK_SHIFTED (the previous plan shifted by one step), FALLBACK_GAIN (a stabilising gain
+toward the reference: u = u_ref - K (x - x_ref), clipped) or FALLBACK_HOLD (the reference input,
+or the last action, held: only without a best-effort MPC, or where no cell holds the state).
+
+Certification of a step (``CERTIFIED``): the QP with the scheme's tube was solved as posed
+(OPTIMAL). What that certifies depends on the scheme (README, "What is and is not guaranteed").
 """
 from __future__ import annotations
 
@@ -31,7 +40,9 @@ class Status(str, Enum):
     MAX_ITER = "max_iter"
     INACCURATE = "inaccurate"
     ERROR = "error"
+    BEST_EFFORT = "best_effort"
     FALLBACK_SHIFTED = "fallback_shifted"
+    FALLBACK_GAIN = "fallback_gain"
     FALLBACK_HOLD = "fallback_hold"
 
     def __str__(self) -> str:       # the value, as for enum.StrEnum (Python >= 3.11)
@@ -40,3 +51,8 @@ class Status(str, Enum):
 
 SOLVED = frozenset({Status.OPTIMAL, Status.SHORT_HORIZON, Status.RELAXED, Status.UNCERTIFIED})
 """Solution statuses with a usable nominal (``MPCSolution.ok``)."""
+
+CERTIFIED = frozenset({Status.OPTIMAL})
+"""Step statuses that count as certified: solved as posed with the scheme's tube."""
+UNCERTIFIED = frozenset({Status.SHORT_HORIZON, Status.RELAXED, Status.UNCERTIFIED, Status.BEST_EFFORT})
+"""Step statuses with a nominal that is not certified; the FALLBACK_* statuses have none."""

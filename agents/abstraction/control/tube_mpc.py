@@ -553,6 +553,45 @@ class TubeMPC:
             prev = md
         return (modes, np.array(xs), replaced) if with_replaced else (modes, np.array(xs))
 
+    def solve_relaxed(self, x0, locate: Callable, allowed: Callable | None = None, x_ref=None,
+                      u_ref=None, u_init=None, horizon: int | None = None, current_mode=None,
+                      max_iter: int = 3) -> MPCSolution:
+        """The best-effort QP: the mode-sequence iteration of ``solve_sequence`` without its final,
+        cell-constrained solve. Each step uses its rolled-out cell's affine map; the domain, the
+        input box and the guards are hard rows (tightened by this MPC's tube: none for a best-effort
+        MPC built with ``w_bound=0``), the cell rows are dropped and there is no terminal set. A
+        solved QP has status BEST_EFFORT: its first input respects the hard rows for the model, but
+        nothing is certified (the real pair may leave the cells the prediction used)."""
+        t_start = time.perf_counter()
+        N = self.N if horizon is None else int(horizon)
+        x0 = _vec(x0, self.n, "x0")
+        x_ref, u_ref = self._refs(x_ref, u_ref)
+        U = np.tile(u_ref, (N, 1)) if u_init is None else np.array(u_init, float).reshape(-1, self.m)
+        if U.shape[0] < N:
+            U = np.vstack([U, np.tile(U[-1] if len(U) else u_ref, (N - U.shape[0], 1))])
+        U = np.clip(U[:N], self.u_low, self.u_high)
+        modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
+        if modes is None:
+            return MPCSolution(Status.INFEASIBLE, None, None, [], N, qp_status="no mode at x0",
+                               solve_time=time.perf_counter() - t_start)
+        best, solves = None, 0
+        for _ in range(max_iter):
+            s = self.solve(x0, modes, None, x_ref, u_ref, cell_constraints=False)
+            solves += 1
+            if not s.ok:
+                break
+            best = s
+            new_modes, _ = self.rollout_modes(x0, s.u_bar, locate, allowed, current_mode)
+            if [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]:
+                break
+            modes = new_modes
+        sol = best if best is not None else s
+        if best is not None:
+            sol.status = Status.BEST_EFFORT
+        sol.qp_solves = solves
+        sol.solve_time = time.perf_counter() - t_start
+        return sol
+
     def solve_sequence(self, x0, locate: Callable, allowed: Callable | None = None,
                        terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
                        u_init=None, max_iter: int = 5, horizon: int | None = None,
