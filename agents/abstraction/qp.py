@@ -5,8 +5,12 @@ Problem form (dense, convex):
     minimise    0.5 v' H v + f' v
     subject to  A v <= b,   lb <= v <= ub.
 
-Back-ends: ``"daqp"`` (dual active-set, fast for the small condensed QPs of tube-MPC; the default)
-and ``"osqp"`` (ADMM, tight tolerances + polish; used for cross-checks).
+Back-ends (``solver``, checked by :func:`check_solver`): ``"daqp"`` (dual active-set, fast for the
+small condensed QPs of tube-MPC; the default, called directly) and every solver ``qpsolvers``
+finds installed -- OSQP, ProxQP, Clarabel, PIQP, HiGHS here -- through ``qpsolvers.solve_problem``
+(:func:`_solve_qpsolvers`: tight tolerances, the solver's own status mapped to the statuses below,
+infeasibility decided as its docstring says).  ``benchmarks/control.py --solvers`` measures them
+side by side (issue 19).
 
 :class:`DenseQP` holds a QP whose H and A are fixed while f, b, lb, ub change (the condensed
 tube-MPC QP of one mode sequence, re-solved every control step): with DAQP it keeps one solver
@@ -20,6 +24,7 @@ Every status check of the control code goes through :class:`QPResult.status`, on
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -90,58 +95,216 @@ def _solve_daqp(H, f, A, b, lb, ub, x0):
         int(info.get("iterations", -1)), int(flag)
 
 
-def _solve_osqp(H, f, A, b, lb, ub, x0, eps):
-    import osqp
+def installed_solvers() -> tuple:
+    """The QP solvers usable by name here: ``"daqp"`` (the direct path) and every solver that
+    ``qpsolvers`` finds installed (``qpsolvers.available_solvers``; DAQP is never routed through
+    it)."""
+    global _INSTALLED
+    if _INSTALLED is None:
+        try:
+            import qpsolvers
+            others = sorted(set(qpsolvers.available_solvers) - {"daqp"})
+        except ImportError:
+            others = []
+        _INSTALLED = ("daqp", *others)
+    return _INSTALLED
+
+
+_INSTALLED = None
+
+
+def check_solver(solver: str) -> str:
+    """``solver`` if it is installed (:func:`installed_solvers`), else a ValueError naming the
+    installed ones.  ``"daqp"`` is checked without importing qpsolvers."""
+    if solver == "daqp" or (isinstance(solver, str) and solver in installed_solvers()):
+        return solver
+    raise ValueError(f"unknown or uninstalled QP solver {solver!r}; installed: "
+                     f"{', '.join(installed_solvers())}")
+
+
+# Per-solver settings of the qpsolvers path: tolerances tight enough that the solution agrees with
+# DAQP's (an active-set solver, exact up to rounding) to ~1e-8, and OSQP polished (as the direct
+# OSQP path was: eps 1e-9, polishing, 200000 iterations).  Solvers not listed run on their defaults.
+_SETTINGS = {
+    "osqp": dict(eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=200000,
+                 eps_prim_inf=1e-9, eps_dual_inf=1e-9),
+    "proxqp": dict(eps_abs=1e-9, eps_rel=0.0),
+    "piqp": dict(eps_abs=1e-9, eps_rel=1e-10),
+    "clarabel": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10),
+}
+
+# The solvers' own status names (OSQP's ``info.status``, Clarabel's ``SolverStatus``, PIQP's
+# ``Status``, ProxQP's ``QPSolverOutput``), lower-cased, letters only, solver prefix dropped.
+_NAMED_STATUS = {
+    "solved": "optimal",
+    "solvedinaccurate": "inaccurate", "almostsolved": "inaccurate",
+    "primalinfeasible": "infeasible", "primalinfeasibleinaccurate": "infeasible",
+    "almostprimalinfeasible": "infeasible", "solvedclosestprimalfeasible": "infeasible",
+    "dualinfeasible": "unbounded", "dualinfeasibleinaccurate": "unbounded",
+    "almostdualinfeasible": "unbounded",
+    "maximumiterationsreached": "max_iter", "maxiterations": "max_iter", "maxiterreached": "max_iter",
+    "maxtime": "max_iter", "runtimelimitreached": "max_iter", "timelimitreached": "max_iter",
+}
+
+
+def _own_status(solution):
+    """(status, raw) from the solver's own status as qpsolvers keeps it in ``solution.extras``
+    (``extras["status"]`` for Clarabel, ``extras["info"].status`` for OSQP, PIQP and ProxQP), or
+    (None, None) where it keeps none (HiGHS)."""
+    extras = getattr(solution, "extras", None) or {}
+    raw = extras.get("status")
+    if raw is None and "info" in extras:
+        raw = getattr(extras["info"], "status", None)
+    if raw is None:
+        return None, None
+    name = re.sub("[^a-z]", "", str(raw).rsplit(".", 1)[-1].lower())
+    for prefix in ("piqp", "proxqp", "osqp"):
+        name = name.removeprefix(prefix)
+    return _NAMED_STATUS.get(name, "error"), str(raw)
+
+
+def _violation(x, A, b, lb, ub, Aeq=None, beq=None):
+    """Largest violation of ``A x <= b``, ``lb <= x <= ub`` (and ``Aeq x = beq``) at x."""
+    v = max(0.0, float(np.max(lb - x, initial=0)), float(np.max(x - ub, initial=0)))
+    if A.shape[0]:
+        v = max(v, float(np.max(A @ x - b)))
+    if Aeq is not None and Aeq.shape[0]:
+        v = max(v, float(np.max(np.abs(Aeq @ x - beq))))
+    return v
+
+
+def _feas_tol(b, lb, ub, beq=None):
+    """Primal feasibility tolerance: 1e-6 times the largest finite right-hand side (at least 1)."""
+    scale = [1.0] + [float(np.max(np.abs(v[np.isfinite(v)]), initial=0))
+                     for v in (b, lb, ub, beq) if v is not None]
+    return 1e-6 * max(scale)
+
+
+def _phase1_infeasible(A, b, lb, ub, Aeq=None, beq=None) -> bool:
+    """Whether the constraints admit no point: the phase-1 LP min 1's s.t. A v - s <= b, s >= 0,
+    (Aeq v = beq), lb <= v <= ub (``scipy.optimize.linprog``, HiGHS) has a value above
+    :func:`_feas_tol` or no solution."""
+    import scipy.sparse as sp
+    from scipy.optimize import linprog
+
+    nv, nr = lb.size, A.shape[0]
+    A_ub = sp.hstack([sp.csr_matrix(A), -sp.eye(nr)], format="csr") if nr else None
+    A_eq = None if Aeq is None or not Aeq.shape[0] else \
+        sp.hstack([sp.csr_matrix(Aeq), sp.csr_matrix((Aeq.shape[0], nr))], format="csr")
+    bounds = np.column_stack([np.concatenate([lb, np.zeros(nr)]),
+                              np.concatenate([ub, np.full(nr, np.inf)])])
+    bounds = [(None if not np.isfinite(lo) else lo, None if not np.isfinite(hi) else hi)
+              for lo, hi in bounds]
+    res = linprog(np.concatenate([np.zeros(nv), np.ones(nr)]), A_ub=A_ub, b_ub=b if nr else None,
+                  A_eq=A_eq, b_eq=beq if A_eq is not None else None, bounds=bounds, method="highs")
+    return res.status == 2 or (res.status == 0 and res.fun > _feas_tol(b, lb, ub, beq))
+
+
+def _prefers_sparse(solver) -> bool:
+    """Whether qpsolvers takes only sparse (CSC) matrices for ``solver`` (it then gets them; a
+    solver with a dense back-end gets numpy arrays for the dense condensed QPs)."""
+    import qpsolvers
+
+    return solver not in qpsolvers.dense_solvers
+
+
+def _is_sparse(*mats) -> bool:
     import scipy.sparse as sp
 
-    nv = f.size
-    fin = np.isfinite(lb) | np.isfinite(ub)
-    rows = [sp.eye(nv, format="csc")[fin]] if fin.any() else []
-    lo = [lb[fin]] if fin.any() else []
-    hi = [ub[fin]] if fin.any() else []
-    if A.shape[0]:
-        rows.append(sp.csc_matrix(A))
-        lo.append(np.full(b.size, -np.inf))
-        hi.append(b)
-    Acon = sp.vstack(rows, format="csc") if rows else sp.csc_matrix((0, nv))
-    l = np.concatenate(lo) if lo else np.zeros(0)
-    u = np.concatenate(hi) if hi else np.zeros(0)
-    solver = osqp.OSQP()
-    solver.setup(sp.triu(sp.csc_matrix(H), format="csc"), f, Acon, l, u, verbose=False,
-                 eps_abs=eps, eps_rel=eps, polishing=True, max_iter=200000,
-                 eps_prim_inf=1e-9, eps_dual_inf=1e-9)
-    if x0 is not None:
-        solver.warm_start(x=np.asarray(x0, dtype=float))
-    res = solver.solve(raise_error=False)
-    val = int(res.info.status_val)
-    status = {1: "optimal", 2: "inaccurate", 3: "infeasible", 4: "infeasible", 5: "unbounded",
-              6: "unbounded", 7: "max_iter"}.get(val, "error")
-    x = np.array(res.x) if status == "optimal" else None
-    obj = float(res.info.obj_val) if status == "optimal" else np.inf
-    return status, x, obj, int(res.info.iter), val
+    return any(sp.issparse(M) for M in mats)
+
+
+def _as_solver_matrix(M, sparse):
+    import scipy.sparse as sp
+
+    if sparse:
+        return M if sp.issparse(M) else sp.csc_matrix(M)
+    return M.toarray() if sp.issparse(M) else M
+
+
+def _solve_qpsolvers(solver, H, f, A, b, lb, ub, x0, Aeq=None, beq=None, mats=None):
+    """One solve through ``qpsolvers.solve_problem`` with ``_SETTINGS[solver]``.
+
+    ``mats``: (P, G) already in the solver's format (:class:`DenseQP` converts H and A once).
+    Rows of A with b = +inf are dropped.  The status is the solver's own (:func:`_own_status`),
+    and a solution it calls optimal must meet the constraints to :func:`_feas_tol` (else
+    "inaccurate").  Where qpsolvers keeps no status (HiGHS) and no solution was found, the
+    phase-1 LP (:func:`_phase1_infeasible`) decides between "infeasible" and "error"; a found
+    solution is checked as an optimal one is."""
+    import warnings
+
+    import qpsolvers
+
+    P, G = mats if mats is not None else (
+        _as_solver_matrix(H, _prefers_sparse(solver)), _as_solver_matrix(A, _prefers_sparse(solver)))
+    keep = np.isfinite(b)
+    if not keep.all():
+        G, b = G[keep], b[keep]
+    finite_box = np.isfinite(lb).any() or np.isfinite(ub).any()
+    problem = qpsolvers.Problem(P, f, G if b.size else None, b if b.size else None, Aeq, beq,
+                                lb if finite_box else None, ub if finite_box else None)
+    with warnings.catch_warnings():   # qpsolvers warns on every failed solve and ignored warm start
+        warnings.simplefilter("ignore")
+        sol = qpsolvers.solve_problem(problem, solver=solver,
+                                      initvals=None if x0 is None else np.asarray(x0, float),
+                                      **_SETTINGS.get(solver, {}))
+    status, raw = _own_status(sol)
+    x = None if sol.x is None else np.asarray(sol.x, dtype=float)
+    found = bool(sol.found) and x is not None and np.isfinite(x).all()
+    if status is None:
+        status = "optimal" if found else None
+    Adense = A if mats is None else (A[keep] if not keep.all() else A)
+    if status == "optimal":
+        if not found:
+            status = "error"
+        elif _violation(x, Adense, b, lb, ub, Aeq, beq) > _feas_tol(b, lb, ub, beq):
+            status = "inaccurate"
+    elif status is None:
+        status = "infeasible" if _phase1_infeasible(Adense, b, lb, ub, Aeq, beq) else "error"
+    iters = getattr(sol.extras.get("info"), "iter", -1) if isinstance(sol.extras, dict) else -1
+    obj = float(sol.obj) if status == "optimal" and sol.obj is not None else \
+        (float(0.5 * x @ (H @ x) + f @ x) if status == "optimal" else np.inf)
+    return status, (x if status == "optimal" else None), obj, int(iters if iters is not None else -1), \
+        raw if raw is not None else bool(sol.found)
 
 
 def solve_qp(H, f, A=None, b=None, lb=None, ub=None, *, solver: str = "daqp", x0=None,
-             eps: float = 1e-9) -> QPResult:
-    """Solve ``min 0.5 v'Hv + f'v  s.t.  A v <= b, lb <= v <= ub`` and report a checked status.
+             Aeq=None, beq=None, mats=None) -> QPResult:
+    """Solve ``min 0.5 v'Hv + f'v  s.t.  A v <= b, lb <= v <= ub`` (and ``Aeq v = beq``, not on
+    the DAQP path) and report a checked status.
 
-    ``solver``: ``"daqp"`` (default) or ``"osqp"`` (tolerance ``eps``, polished).  ``x0`` is a
-    primal warm start.  Never raises for solver failures: read ``QPResult.status``.
+    ``solver``: ``"daqp"`` (default, direct) or any of :func:`installed_solvers` (through
+    ``qpsolvers``, see :func:`_solve_qpsolvers` for how its status is decided); an unknown or
+    uninstalled name raises ValueError naming the installed ones.  H and A may be scipy sparse
+    matrices on the qpsolvers path.  ``x0`` is a primal warm start (solvers that take none ignore
+    it).  Never raises for solver failures: read ``QPResult.status``.
     """
-    H, f, A, b, lb, ub = _as_problem(H, f, A, b, lb, ub)
+    check_solver(solver)
+    if solver == "daqp" and Aeq is not None:
+        raise ValueError("the DAQP path takes inequality-form QPs only (no Aeq)")
+    if solver != "daqp" and _is_sparse(H, A):
+        import scipy.sparse as sp
+
+        f = np.asarray(f, float).ravel()
+        lb = np.full(f.size, -np.inf) if lb is None else np.asarray(lb, dtype=float).ravel()
+        ub = np.full(f.size, np.inf) if ub is None else np.asarray(ub, dtype=float).ravel()
+        H = sp.csc_matrix(H)
+        A = sp.csc_matrix((0, f.size)) if A is None else sp.csc_matrix(A)
+        b = np.zeros(0) if b is None else np.asarray(b, float).ravel()
+    else:
+        H, f, A, b, lb, ub = _as_problem(H, f, A, b, lb, ub)
     if np.any(lb > ub):
         return QPResult("infeasible", None, np.inf, 0, solver, 0.0, "lb>ub")
     t0 = time.perf_counter()
     try:
         if solver == "daqp":
             status, x, obj, it, raw = _solve_daqp(H, f, A, b, lb, ub, x0)
-        elif solver == "osqp":
-            status, x, obj, it, raw = _solve_osqp(H, f, A, b, lb, ub, x0, eps)
         else:
-            raise ValueError(f"unknown QP solver {solver!r} (use 'daqp' or 'osqp')")
-    except ValueError:
-        raise
+            status, x, obj, it, raw = _solve_qpsolvers(solver, H, f, A, b, lb, ub, x0, Aeq, beq,
+                                                       mats)
     except Exception as exc:  # solver crashed: report, never propagate
+        if solver == "daqp" and isinstance(exc, ValueError):
+            raise
         return QPResult("error", None, np.inf, 0, solver, time.perf_counter() - t0, repr(exc))
     if x is not None and not np.all(np.isfinite(x)):
         status, x = "error", None
@@ -154,13 +317,15 @@ class DenseQP:
 
     ``solve(f, b, lb, ub)`` returns a :class:`QPResult` like :func:`solve_qp` (same statuses, never
     raises for solver failures).  DAQP: one workspace (``daqp.Model``) set up at the first solve and
-    updated with the new vectors afterwards, each solve cold-started (empty active set).  A primal warm start ``x0`` or the ``"osqp"`` back-end use
-    :func:`solve_qp`.  Not thread-safe (one workspace); copies drop the workspace.
+    updated with the new vectors afterwards, each solve cold-started (empty active set).  A primal
+    warm start ``x0`` uses :func:`solve_qp`.  The qpsolvers back-ends (any other of
+    :func:`installed_solvers`) use :func:`solve_qp` with H and A converted once to the solver's
+    format (CSC for the sparse-only solvers).  Not thread-safe (one workspace); copies drop the
+    workspace.
     """
 
     def __init__(self, H, A, *, solver: str = "daqp"):
-        if solver not in ("daqp", "osqp"):
-            raise ValueError(f"unknown QP solver {solver!r} (use 'daqp' or 'osqp')")
+        check_solver(solver)
         self.H = np.ascontiguousarray(H, dtype=float)
         nv = self.H.shape[0]
         if self.H.shape != (nv, nv):
@@ -170,13 +335,19 @@ class DenseQP:
         self._model = None
         self._sense = None
         self._oneshot = solver != "daqp"
+        self._mats = None           # (H, A) in the qpsolvers back-end's format
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state["_model"] = None
+        state["_model"] = state["_mats"] = None
         return state
 
     def solve(self, f, b, lb, ub, x0=None) -> QPResult:
+        if self.solver != "daqp":
+            if self._mats is None:
+                sparse = _prefers_sparse(self.solver)
+                self._mats = (_as_solver_matrix(self.H, sparse), _as_solver_matrix(self.A, sparse))
+            return solve_qp(self.H, f, self.A, b, lb, ub, solver=self.solver, x0=x0, mats=self._mats)
         if self._oneshot or x0 is not None:
             return solve_qp(self.H, f, self.A, b, lb, ub, solver=self.solver, x0=x0)
         import daqp

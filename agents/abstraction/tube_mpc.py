@@ -84,7 +84,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .qp import DenseQP
+from .qp import DenseQP, check_solver
 
 __all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
            "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
@@ -240,7 +240,9 @@ class TubeMPC:
     u_low/u_high: input box U.  w_bound: eps (per-dim disturbance bound, W = {|w| <= eps}).
     gain: K (m x n, u~ = -K x~) or a callable mode -> K.  tube: "stagewise" | "fixed" | "auto"
     ("fixed" needs a constant gain with rho(A - B K) < 1 for every mode; "auto" picks it when
-    possible).  solver: "daqp" | "osqp".  soft_weight: exact-penalty weight of terminal slack.
+    possible).  solver: the QP solver, "daqp" (direct, cached workspaces) or any other of
+    ``qp.installed_solvers()`` (through qpsolvers; ValueError naming the installed ones
+    otherwise).  soft_weight: exact-penalty weight of terminal slack.
     """
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
@@ -278,9 +280,7 @@ class TubeMPC:
             self._gain_fn, self._K = None, K
         if tube not in ("stagewise", "fixed", "auto", "one_step"):
             raise ValueError(f"tube must be 'stagewise', 'fixed', 'auto' or 'one_step', got {tube!r}")
-        if solver not in ("daqp", "osqp"):
-            raise ValueError(f"solver must be 'daqp' or 'osqp', got {solver!r}")
-        self.tube, self.solver = tube, solver
+        self.tube, self.solver = tube, check_solver(solver)
         self.soft_weight = float(soft_weight)
         self.terminal_tol = float(terminal_tol)
         self._cache: dict = {}
