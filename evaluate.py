@@ -75,6 +75,10 @@ def parse_args(argv=None):
                         "benchmarks, over their own, for every agent: another layout or start, "
                         """e.g. '{"initial_state": [-3, 4, 0.3, 0], "initial_box": [[-3.5, 3.5, 0.2, 0], """
                         """[-2.5, 4.5, 0.4, 0]]}' for parking (default: none)""")
+    p.add_argument("--qp-solver", default=None, metavar="NAME",
+                   help="QP solver of the abstraction agent's tube-MPC and trajectory optimiser: "
+                        "daqp or any installed qpsolvers solver (benchmarks/control.py --solvers "
+                        "compares them; default: the preset's, daqp)")
     args = p.parse_args(argv)
     try:
         args.env_kwargs = json.loads(args.env_kwargs)
@@ -99,6 +103,13 @@ def parse_args(argv=None):
                 gymnasium.make(bench.env_id, **bench.env_kwargs).close()
             except (TypeError, ValueError) as err:
                 p.error(f"--env-kwargs {args.env_kwargs} do not fit {name} ({bench.env_id}): {err}")
+    if args.qp_solver is not None:
+        from agents.abstraction.qp import check_solver
+
+        try:
+            check_solver(args.qp_solver)
+        except ValueError as err:
+            p.error(f"--qp-solver: {err}")
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
     args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
     agents = list(AGENTS) if args.agent == "all" else [a.strip() for a in args.agent.split(",") if a.strip()]
@@ -176,7 +187,7 @@ def benchmark_of(name: str, env_kwargs=None):
 
 
 def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None,
-             keep_agent: bool = True, agent_dir=None, env_kwargs=None):
+             keep_agent: bool = True, agent_dir=None, env_kwargs=None, qp_solver=None):
     """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
 
     ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
@@ -185,6 +196,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     benchmark's own environment. Seed 0's agent is returned under ``_agent`` when ``keep_agent``
     (in-process runs) and saved to ``agent_dir`` when given (for the figures of parallel runs).
     ``env_kwargs``: over the benchmark's own (``benchmark_of``), under each variant's.
+    ``qp_solver``: over the preset's (``--qp-solver``).
     """
     import gymnasium
 
@@ -197,7 +209,9 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     variants = variants or [("", {})]
     envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
-    agent = AbstractionAgent(envs[0], preset(benchmark, "default" if preset_name == "full" else preset_name))
+    overrides = {} if qp_solver is None else {"qp_solver": qp_solver}
+    agent = AbstractionAgent(envs[0], preset(benchmark, "default" if preset_name == "full" else preset_name,
+                                             **overrides))
     try:
         agent.learn(seed=seed)
     except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
@@ -334,12 +348,12 @@ def _run_seeds(benchmark, args, variants=None, out_dir=None):
         agent_dir = None if out_dir is None else Path(out_dir) / "agent_seed0"
         runs = Parallel(n_jobs=jobs, return_as="generator")(
             delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False, agent_dir,
-                              args.env_kwargs)
+                              args.env_kwargs, getattr(args, "qp_solver", None))
             for s in seeds)
         outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({jobs} jobs)", leave=False))
     else:
         outs = [run_seed(benchmark, args.preset, s, args.episodes, variants,
-                         env_kwargs=args.env_kwargs)
+                         env_kwargs=args.env_kwargs, qp_solver=getattr(args, "qp_solver", None))
                 for s in tqdm(seeds, desc=benchmark, leave=False)]
     return outs
 

@@ -28,6 +28,17 @@ from agents.evaluation import initial_states  # noqa: E402
 from agents.suite import get_benchmark  # noqa: E402
 
 
+def swingup_agent(preset_name="default", agent_dir=None):
+    """(agent, env, CPU seconds): the swing-up agent loaded from ``agent_dir``, else learnt at
+    ``preset_name`` with seed 0."""
+    bench = get_benchmark("swingup")
+    env = gymnasium.make(bench.env_id, **bench.env_kwargs)
+    t = time.process_time()
+    agent = AbstractionAgent.load(agent_dir, env) if agent_dir else \
+        AbstractionAgent(env, preset("swingup", preset_name)).learn(seed=0)
+    return agent, env, time.process_time() - t
+
+
 def one(agent, x0, u_init, label):
     t = time.process_time()
     s = agent._tracker.optimise(np.asarray(x0, float), u_init=u_init)
@@ -46,12 +57,7 @@ def main():
     ap.add_argument("--starts", type=int, default=3)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    bench = get_benchmark("swingup")
-    env = gymnasium.make(bench.env_id, **bench.env_kwargs)
-    t = time.process_time()
-    agent = AbstractionAgent.load(args.agent_dir, env) if args.agent_dir else \
-        AbstractionAgent(env, preset("swingup", args.preset)).learn(seed=0)
-    learn_s = time.process_time() - t
+    agent, env, learn_s = swingup_agent(args.preset, args.agent_dir)
     offline = agent.trajectory.u_bar if agent.trajectory is not None and agent.trajectory.ok else None
     starts = initial_states(env, args.starts + 1, seed=0)
     rows = [one(agent, starts[0], None, "task initial state")]

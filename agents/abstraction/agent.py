@@ -304,7 +304,7 @@ class AbstractionAgent:
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
                            w_bound=self.epsilon, gain=gain, P=cfg.terminal_factor * self.Q,
                            tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
-                           guards=guard)
+                           guards=guard, solver=cfg.qp_solver)
         self._controller = HybridController(self.mpc, reinit=cfg.reinit)
         self._tracker = self._build_tracker(gain, tighten_rows, guard) \
             if cfg.tracking == "trajectory" else None
@@ -340,7 +340,7 @@ class AbstractionAgent:
                       x_high=task.state_high, u_low=mid - half, u_high=mid + half,
                       w_bound=self.epsilon, gain=gain, P=cfg.trajectory_terminal_factor * self.Q,
                       tighten_rows=tighten_rows, tighten_inputs=cfg.tighten == "all",
-                      guards=guards, tube=cfg.trajectory_tube)
+                      guards=guards, tube=cfg.trajectory_tube, solver=cfg.qp_solver)
         sampling = dict(samples=cfg.trajectory_samples, pieces=cfg.trajectory_pieces,
                         keep=cfg.trajectory_keep, seed=self.seed) if cfg.trajectory_samples else None
         return TrajectoryTracker(mpc, self._locate, self._allowed, self.x_goal, self.u_ref, lo, hi,

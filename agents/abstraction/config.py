@@ -60,6 +60,9 @@ class AgentConfig:
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tighten: str = "all"                # tube tightening of cell rows: "all" | "safety" (see tube_mpc)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in the iteration's QPs
+    qp_solver: str = "daqp"             # QP solver of the tube-MPC and the trajectory optimiser:
+                                        # "daqp" (direct) or any qpsolvers one installed (qp.py;
+                                        # benchmarks/control.py --solvers measures them)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -122,15 +122,21 @@ def check_solver(solver: str) -> str:
                      f"{', '.join(installed_solvers())}")
 
 
-# Per-solver settings of the qpsolvers path: tolerances tight enough that the solution agrees with
-# DAQP's (an active-set solver, exact up to rounding) to ~1e-8, and OSQP polished (as the direct
-# OSQP path was: eps 1e-9, polishing, 200000 iterations).  Solvers not listed run on their defaults.
+# Per-solver settings of the qpsolvers path, chosen on the recorded QPs of
+# ``benchmarks/control.py --solvers`` so that the inputs agree with DAQP's (an active-set solver,
+# exact up to rounding) well within 1e-6 of the input range: the interior-point and proximal
+# solvers also stop on the duality gap (their residual tolerances alone left 4e-4 (ProxQP), 4e-5
+# (PIQP), 4e-6 (Clarabel) on the soft-terminal QPs); OSQP is polished (exact once its active set
+# is right; 1e-9 without polishing took up to 200000 iterations) and capped at 20000 iterations,
+# reported "max_iter" past them.  HiGHS runs on its defaults.
 _SETTINGS = {
-    "osqp": dict(eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=200000,
-                 eps_prim_inf=1e-9, eps_dual_inf=1e-9),
-    "proxqp": dict(eps_abs=1e-9, eps_rel=0.0),
-    "piqp": dict(eps_abs=1e-9, eps_rel=1e-10),
-    "clarabel": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10),
+    "osqp": dict(eps_abs=1e-6, eps_rel=1e-6, polishing=True, polish_refine_iter=10,
+                 max_iter=20000, eps_prim_inf=1e-9, eps_dual_inf=1e-9),
+    "proxqp": dict(eps_abs=1e-9, eps_rel=0.0, check_duality_gap=True, eps_duality_gap_abs=1e-9,
+                   eps_duality_gap_rel=0.0),
+    "piqp": dict(eps_abs=1e-9, eps_rel=1e-10, check_duality_gap=True, eps_duality_gap_abs=1e-9,
+                 eps_duality_gap_rel=1e-10),
+    "clarabel": dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10),
 }
 
 # The solvers' own status names (OSQP's ``info.status``, Clarabel's ``SolverStatus``, PIQP's

@@ -574,7 +574,7 @@ class TubeMPC:
                     F=np.hstack([Fx, Fr, Fu]),
                     S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
                     lb0=lb, ub0=ub, KPhi=KPhi, Nt=Nt, nv=nv, nu=nu, S=S, T=T, d=d, Phi=Phi, H=Hc, Fx=Fx, fc=fc, Fr=Fr, Fu=Fu, G=Gm, g=gm,
-                    Gx=Gx, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
+                    Gx=Gx, Hx_rows=Hx_all, Hu_rows=Hu_all, C=C, rstep=rstep, t0=t0, M0=M0, Krows=Krows, Wg=Wg_all, box0=box0,
                     lb=lb, ub=ub, fixed=Zfix is not None, Zfix=Zfix, joint_T=joint_T, Ks=Ks)
 
     @staticmethod

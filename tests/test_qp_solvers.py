@@ -1,0 +1,103 @@
+"""QP solver choice (issue 19): every installed solver through ``agents.abstraction.qp`` gives
+DAQP's solution on a transition QP, reports an infeasible QP as infeasible, and an unknown name
+raises naming the installed solvers; the lifted (sparse) form of ``benchmarks/control.py
+--solvers`` has the condensed form's solution."""
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from agents.abstraction.qp import DenseQP, installed_solvers, solve_qp
+from agents.abstraction.tube_mpc import TubeMPC, terminal_from_mode
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+OTHERS = [s for s in installed_solvers() if s != "daqp"]
+
+
+def transition(solver, N=8):
+    """The 3-state, 2-input vehicle cell of benchmarks/control.py: its TubeMPC, current and next
+    cell (the current one's half-width in x1 is 0.25)."""
+    from control import joint_box, vehicle_cell
+
+    A, B, c = vehicle_cell()
+    H1, h1 = joint_box([-0.5, -0.5, -0.6, -1, -1], [0.0, 0.5, 0.6, 1, 1])
+    H2, h2 = joint_box([0.0, -0.5, -0.6, -1, -1], [0.5, 0.5, 0.6, 1, 1])
+    cur = SimpleNamespace(A=A, B=B, c=c, H=H1, h=h1, key="cur")
+    nxt = SimpleNamespace(A=A, B=B, c=c, H=H2, h=h2, key="next")
+    mpc = TubeMPC(np.diag([10.0, 10.0, 1.0]), 0.1 * np.eye(2), horizon=N, x_low=[-2.5, -2.5, -1.57],
+                  x_high=[2.5, 2.5, 1.57], u_low=[-1, -1], u_high=[1, 1], w_bound=np.full(3, 1e-3),
+                  gain=np.zeros((2, 3)), solver=solver)
+    return mpc, cur, nxt
+
+
+def test_the_issue_solvers_are_installed():
+    # the test extra installs them; without them the tests below would silently cover less
+    assert {"osqp", "proxqp", "clarabel", "piqp", "highs"} <= set(installed_solvers())
+
+
+@pytest.mark.parametrize("solver", OTHERS)
+def test_solver_agrees_with_daqp_on_a_transition_qp(solver):
+    x0 = np.array([-0.2, 0.1, 0.05])
+    sols = []
+    for s in ("daqp", solver):
+        mpc, cur, nxt = transition(s)
+        sols.append(mpc.solve(x0, [cur] * 8, terminal_from_mode(nxt), x_ref=[0.25, 0, 0],
+                              terminal_soft=True))
+    assert [s.qp_status for s in sols] == ["optimal", "optimal"]
+    # the issue's criterion: max |du| <= 1e-6 of the input range (2)
+    assert np.max(np.abs(sols[1].u_bar - sols[0].u_bar)) <= 2e-6
+    assert sols[1].cost == pytest.approx(sols[0].cost, rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("solver", installed_solvers())
+def test_infeasible_qp_is_reported_infeasible(solver):
+    # the next cell held as a hard terminal set after one step from deep inside the current cell:
+    # one step moves x1 by at most dt * (v + |u|) ~ 0.09 < 0.4, so no input reaches it
+    mpc, cur, nxt = transition(solver)
+    sol = mpc.solve([-0.4, 0.0, 0.0], [cur], terminal_from_mode(nxt))
+    assert sol.qp_status == "infeasible"
+    # and a plain QP whose rows contradict (v1 + v2 <= -1, v1 + v2 >= 1), one-shot and cached
+    H, f, A, b = np.eye(2), np.ones(2), np.array([[1.0, 1.0], [-1.0, -1.0]]), np.array([-1.0, -1.0])
+    lb, ub = np.array([-5.0, -np.inf]), np.array([5.0, np.inf])
+    assert solve_qp(H, f, A, b, lb, ub, solver=solver).status == "infeasible"
+    assert DenseQP(H, A, solver=solver).solve(f, b, lb, ub).status == "infeasible"
+    # the same QP with the second row relaxed is feasible: the status is not "infeasible" always
+    assert solve_qp(H, f, A, np.array([-1.0, 2.0]), lb, ub, solver=solver).status == "optimal"
+
+
+def test_unknown_solver_names_the_installed_ones():
+    for make in (lambda: solve_qp(np.eye(1), np.zeros(1), solver="no-such-solver"),
+                 lambda: DenseQP(np.eye(1), None, solver="no-such-solver"),
+                 lambda: transition("no-such-solver")):
+        with pytest.raises(ValueError, match="no-such-solver") as err:
+            make()
+        assert all(name in str(err.value) for name in installed_solvers())
+
+
+def test_evaluate_rejects_an_unknown_qp_solver(capsys):
+    import evaluate
+
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--benchmark", "pendulum", "--qp-solver", "no-such-solver"])
+    assert "daqp" in capsys.readouterr().err
+    assert evaluate.parse_args(["--benchmark", "pendulum", "--qp-solver", OTHERS[0]]).qp_solver == OTHERS[0]
+
+
+def test_lifted_form_has_the_condensed_solution():
+    from control import QPRecorder, lifted_qp
+
+    mpc, cur, nxt = transition("daqp")
+    with QPRecorder() as rec:
+        mpc.solve([-0.2, 0.1, 0.05], [cur] * 8, terminal_from_mode(nxt), x_ref=[0.25, 0, 0],
+                  terminal_soft=True)
+        mpc.solve([-0.3, -0.1, 0.0], [cur] * 5 + [nxt] * 3, None, x_ref=[0.25, 0, 0])
+    assert len(rec.records) == 2
+    for r in rec.records:
+        H, f, A, b, lb, ub, Aeq, beq = lifted_qp(r)
+        res = solve_qp(H, f, A, b, lb, ub, solver="highs", Aeq=Aeq, beq=beq)
+        nu = r["prob"]["nu"]
+        assert res.status == r["result"].status == "optimal"
+        np.testing.assert_allclose(res.x[:nu], r["result"].x[:nu], atol=2e-6)   # HiGHS: ~3e-7
