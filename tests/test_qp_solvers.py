@@ -64,8 +64,12 @@ def test_infeasible_qp_is_reported_infeasible(solver):
     lb, ub = np.array([-5.0, -np.inf]), np.array([5.0, np.inf])
     assert solve_qp(H, f, A, b, lb, ub, solver=solver).status == "infeasible"
     assert DenseQP(H, A, solver=solver).solve(f, b, lb, ub).status == "infeasible"
-    # the same QP with the second row relaxed is feasible: the status is not "infeasible" always
-    assert solve_qp(H, f, A, np.array([-1.0, 2.0]), lb, ub, solver=solver).status == "optimal"
+    # with -1 <= v1 + v2 <= 1 instead (and a third row without bound) it is feasible: the status
+    # is not "infeasible" always; the unconstrained minimiser (-1, -1) is cut off at v1 + v2 = -1
+    res = solve_qp(H, f, np.vstack([A, [[1.0, 0.0]]]), np.array([1.0, 1.0, np.inf]), lb, ub,
+                   solver=solver)
+    assert res.status == "optimal"
+    np.testing.assert_allclose(res.x, [-0.5, -0.5], atol=1e-6)
 
 
 def test_unknown_solver_names_the_installed_ones():
@@ -94,10 +98,11 @@ def test_lifted_form_has_the_condensed_solution():
         mpc.solve([-0.2, 0.1, 0.05], [cur] * 8, terminal_from_mode(nxt), x_ref=[0.25, 0, 0],
                   terminal_soft=True)
         mpc.solve([-0.3, -0.1, 0.0], [cur] * 5 + [nxt] * 3, None, x_ref=[0.25, 0, 0])
-    assert len(rec.records) == 2
+    assert [r["result"].status for r in rec.records] == ["optimal", "infeasible"]
     for r in rec.records:
         H, f, A, b, lb, ub, Aeq, beq = lifted_qp(r)
         res = solve_qp(H, f, A, b, lb, ub, solver="highs", Aeq=Aeq, beq=beq)
-        nu = r["prob"]["nu"]
-        assert res.status == r["result"].status == "optimal"
-        np.testing.assert_allclose(res.x[:nu], r["result"].x[:nu], atol=2e-6)   # HiGHS: ~3e-7
+        assert res.status == r["result"].status
+        if res.ok:
+            nu = r["prob"]["nu"]
+            np.testing.assert_allclose(res.x[:nu], r["result"].x[:nu], atol=2e-6)   # HiGHS: ~3e-7

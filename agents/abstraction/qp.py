@@ -245,7 +245,7 @@ def _solve_qpsolvers(solver, H, f, A, b, lb, ub, x0, Aeq=None, beq=None, mats=No
         _as_solver_matrix(H, _prefers_sparse(solver)), _as_solver_matrix(A, _prefers_sparse(solver)))
     keep = np.isfinite(b)
     if not keep.all():
-        G, b = G[keep], b[keep]
+        G, A, b = G[keep], A[keep], b[keep]
     finite_box = np.isfinite(lb).any() or np.isfinite(ub).any()
     problem = qpsolvers.Problem(P, f, G if b.size else None, b if b.size else None, Aeq, beq,
                                 lb if finite_box else None, ub if finite_box else None)
@@ -259,17 +259,15 @@ def _solve_qpsolvers(solver, H, f, A, b, lb, ub, x0, Aeq=None, beq=None, mats=No
     found = bool(sol.found) and x is not None and np.isfinite(x).all()
     if status is None:
         status = "optimal" if found else None
-    Adense = A if mats is None else (A[keep] if not keep.all() else A)
     if status == "optimal":
         if not found:
             status = "error"
-        elif _violation(x, Adense, b, lb, ub, Aeq, beq) > _feas_tol(b, lb, ub, beq):
+        elif _violation(x, A, b, lb, ub, Aeq, beq) > _feas_tol(b, lb, ub, beq):
             status = "inaccurate"
     elif status is None:
-        status = "infeasible" if _phase1_infeasible(Adense, b, lb, ub, Aeq, beq) else "error"
+        status = "infeasible" if _phase1_infeasible(A, b, lb, ub, Aeq, beq) else "error"
     iters = getattr(sol.extras.get("info"), "iter", -1) if isinstance(sol.extras, dict) else -1
-    obj = float(sol.obj) if status == "optimal" and sol.obj is not None else \
-        (float(0.5 * x @ (H @ x) + f @ x) if status == "optimal" else np.inf)
+    obj = float(0.5 * x @ (H @ x) + f @ x) if status == "optimal" else np.inf   # as DAQP's fval
     return status, (x if status == "optimal" else None), obj, int(iters if iters is not None else -1), \
         raw if raw is not None else bool(sol.found)
 
