@@ -1,5 +1,4 @@
 """The abstraction agent end to end (pendulum, small preset) and its pure helpers."""
-import json
 
 import gymnasium
 import numpy as np
@@ -7,7 +6,7 @@ import pytest
 
 import na_envs  # noqa: F401
 from agents.abstraction.agent import AbstractionAgent, equilibrium_input
-from agents.abstraction.config import AgentConfig, preset
+from agents.abstraction.config import preset
 from agents.abstraction.model.network import ReLUNetwork
 from agents.evaluation import run_episode
 

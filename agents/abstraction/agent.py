@@ -321,12 +321,14 @@ class AbstractionAgent:
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
                            w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
                            tighten_rows=self.safety.tighten_rows,
-                           tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn)
+                           tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
+                           solver=ctl.qp_solver)
         best_effort = TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
                               x_high=task.state_high, u_low=task.action_low,
                               u_high=task.action_high, w_bound=np.zeros(n), gain=gain,
                               P=ctl.terminal_factor * self.Q, tighten_inputs=False,
-                              guards=self.safety.guard_fn) if ctl.best_effort else None
+                              guards=self.safety.guard_fn, solver=ctl.qp_solver) \
+            if ctl.best_effort else None
         self._controller = HybridController(self.mpc, reinit=ctl.reinit, best_effort=best_effort)
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
@@ -359,7 +361,7 @@ class AbstractionAgent:
                       w_bound=self.epsilon, gain=gain, P=tr.terminal_factor * self.Q,
                       tighten_rows=self.safety.tighten_rows,
                       tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
-                      tube=tr.tube)
+                      tube=tr.tube, solver=cfg.control.qp_solver)
         sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed) \
             if tr.samples else None
         return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,

@@ -83,6 +83,9 @@ class ControlConfig:
     guard_obstacles: bool = True        # keep the bordering obstacle faces in every QP
     best_effort: bool = True            # no certified step: a tube-free QP with hard domain/guard
                                         # rows, else a stabilising gain (False: hold the last input)
+    qp_solver: str = "daqp"             # QP solver of the tube-MPC and the trajectory optimiser:
+                                        # "daqp" (direct) or any qpsolvers one installed (control/qp.py;
+                                        # benchmarks/control.py --solvers measures them)
 
 
 @dataclass(frozen=True)

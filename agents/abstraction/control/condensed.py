@@ -47,6 +47,8 @@ class CondensedQP:
     G: np.ndarray                   # all constraint rows (before merging duplicates)
     g: np.ndarray                   # their right-hand sides (before tightening and x_0)
     Gx: np.ndarray                  # their x_0 coefficients
+    Hx_rows: np.ndarray             # each row's (h_x, h_u) before condensing (per its step)
+    Hu_rows: np.ndarray
     t0: np.ndarray                  # their tightening for E_0 = {0}
     g_t0: np.ndarray                # g - t0
     rstep: np.ndarray               # step index of each row
@@ -253,6 +255,6 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
     return CondensedQP(
         qp=DenseQP(Hc, G_qp, solver=mpc.solver), Nt=Nt, nv=nv, nu=nu, joint_T=joint_T,
         fixed=Zfix is not None, S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
-        Fxr=np.hstack([Fx, Fr]), Fu=Fu, fc=fc, Cz=Cz, cz=cz, dd=cdd, G=Gm, g=gm, Gx=Gx, t0=t0,
+        Fxr=np.hstack([Fx, Fr]), Fu=Fu, fc=fc, Cz=Cz, cz=cz, dd=cdd, G=Gm, g=gm, Gx=Gx, Hx_rows=Hx_all, Hu_rows=Hu_all, t0=t0,
         g_t0=gm - t0, rstep=rstep, is_cell=kind == 0, is_term=is_term, nrows=Gm.shape[0],
         row_order=order, row_starts=starts, Mall=Mall, lb0=lb, ub0=ub, box0=box0)
