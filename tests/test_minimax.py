@@ -125,6 +125,14 @@ def test_robust_gain_picks_stabilising_gain():
         assert rg.rho < 1
         if rg.source == "minimax":
             assert rg.gamma > min_feasible_gamma(A, B, Q, R, alpha, rtol=1e-3)
+            # the reported margins of (50)-(51) are those of the game at this gamma
+            P = rg.P
+            c50 = np.linalg.eigvalsh(np.eye(3) - alpha * P / rg.gamma ** 2).min()
+            c51 = np.linalg.eigvalsh(R + alpha * B.T @ P @ B).min()
+            assert rg.cond_50 == pytest.approx(c50, rel=1e-6) and rg.cond_50 > 0
+            assert rg.cond_51 == pytest.approx(c51, rel=1e-6) and rg.cond_51 > 0
+        summary = rg.summary()
+        assert summary["source"] == rg.source and summary["rho"] == pytest.approx(rg.rho)
 
 
 def test_robust_gain_falls_back_to_lqr():
@@ -133,6 +141,7 @@ def test_robust_gain_falls_back_to_lqr():
     B = np.array([[0.01], [1.0]])
     rg = robust_gain(A, B, np.eye(2), np.eye(1), 0.2)
     assert rg.source == "lqr" and rg.rho < 1 and rg.reason
+    assert rg.summary()["cond_50"] is None and "rho" in rg.summary()["reason"]
 
 
 @pytest.mark.parametrize("bad", [

@@ -76,6 +76,15 @@ class RobustGain:
     alpha: float
     rho: float                 # spectral radius of A - B K
     reason: str = ""
+    cond_50: float | None = None   # margin of (50): min eig of I - alpha gamma^-2 P (minimax only)
+    cond_51: float | None = None   # margin of (51): min eig of R + alpha B'PB (minimax only)
+
+    def summary(self) -> dict:
+        """The gain's report: source, rho(A - B K), gamma, alpha, the margins of (50)-(51) and why
+        a fallback was taken (JSON-able)."""
+        return {"source": self.source, "rho": float(self.rho), "gamma": self.gamma,
+                "alpha": float(self.alpha), "cond_50": self.cond_50, "cond_51": self.cond_51,
+                "reason": self.reason}
 
 
 def _check_system(A, B, Q, R, gamma=None, alpha=None):
@@ -356,7 +365,8 @@ def robust_gain(A, B, Q, R, alpha, gamma=None, *, factor=1.5, max_tries=8) -> Ro
             reason = f"no saddle point at gamma={g:.4g}"
             continue
         if sol.rho_closed_loop < 1:
-            return RobustGain(sol.K_e, sol.P, "minimax", g, alpha, sol.rho_closed_loop)
+            return RobustGain(sol.K_e, sol.P, "minimax", g, alpha, sol.rho_closed_loop,
+                              cond_50=float(sol.cond_50), cond_51=float(sol.cond_51))
         reason = f"minimax gain at gamma={g:.4g} gives rho(A-BK_e)={sol.rho_closed_loop:.4g} >= 1"
         break
     try:
