@@ -220,7 +220,8 @@ class AbstractionAgent:
         ctrl = HybridController(self.mpc, reinit=self.config.control.reinit)
         ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
                             u_ref=u_ref)
-        return ctrl.step(x0)[1].status
+        info = ctrl.step(x0)[1]
+        return info.status if info.solution is None else info.solution.status   # the QP's own
 
     def _report_diagnosis(self) -> None:
         """The diagnosis into ``report["diagnosis"]``, with a warning when it fails."""
