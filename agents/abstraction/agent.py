@@ -228,9 +228,9 @@ class AbstractionAgent:
         d = self.diagnose()
         self.report["diagnosis"] = d.to_dict()
         if not d.certifiable:
-            warnings.warn(f"{self.task.name}: no certified tube at the start ({d.summary}); the "
-                          "controller runs in its best-effort mode where no certified step "
-                          "exists", RuntimeWarning, stacklevel=3)
+            warnings.warn(f"{self.task.name}: no certified tube at the start ({d.summary}); steps "
+                          "that cannot be certified run uncertified (shortened or relaxed QPs) or "
+                          "in the best-effort mode", RuntimeWarning, stacklevel=3)
 
     def _precompute_gains(self, plan) -> None:
         """Minimax gains (35)-(49) of the plan's cells, offline: each costs a gamma bisection and
