@@ -324,12 +324,14 @@ class AbstractionAgent:
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
                            solver=ctl.qp_solver)
-        best_effort = TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
-                              x_high=task.state_high, u_low=task.action_low,
-                              u_high=task.action_high, w_bound=np.zeros(n), gain=gain,
-                              P=ctl.terminal_factor * self.Q, tighten_inputs=False,
-                              guards=self.safety.guard_fn, solver=ctl.qp_solver) \
-            if ctl.best_effort else None
+        # best effort: the domain and obstacle guards kept with the one-step margin W, then as
+        # they are (no margin); cell rows dropped (HybridController, "Fallback")
+        best_effort = [TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
+                               x_high=task.state_high, u_low=task.action_low,
+                               u_high=task.action_high, w_bound=w, gain=gain,
+                               P=ctl.terminal_factor * self.Q, tighten_inputs=False, tube="one_step",
+                               guards=self.safety.guard_fn, solver=ctl.qp_solver)
+                       for w in (self.epsilon, np.zeros(n))] if ctl.best_effort else None
         self._controller = HybridController(self.mpc, reinit=ctl.reinit, best_effort=best_effort)
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None

@@ -13,10 +13,11 @@ Scheme (tube-MPC with a propagated nominal):
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
-  (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``, a tube-free
-  MPC of the same weights): its QP over the rolled-out cells with the domain, the input box and the
-  obstacle guards hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon,
-  then one step), status BEST_EFFORT; if that has no solution either, a stabilising gain toward the
+  (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``: MPCs of the
+  same weights, tried in turn, e.g. with the one-step margin W on the domain and the guards, then
+  without): a QP over the rolled-out cells with the domain, the input box and the obstacle guards
+  hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon, then one
+  step), status BEST_EFFORT; if none has a solution, a stabilising gain toward the
   reference, u = u_ref - K (x - x_ref) with the gain of the cell holding (x, u_ref), clipped to the
   input box (FALLBACK_GAIN). Without ``best_effort`` (or where no cell holds the state), u_ref or
   the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
@@ -72,13 +73,13 @@ class HybridController:
     mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
     MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
-    best_effort: a TubeMPC (the same weights and boxes, ``w_bound=0``) for the best-effort mode, or
-    None (module docstring).
+    best_effort: TubeMPCs (the same weights and boxes; a one-step tube or none) for the best-effort
+    mode, tried in turn, or None (module docstring).
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
-                 best_effort: TubeMPC | None = None):
+                 best_effort: TubeMPC | list | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         self.mpc = mpc
@@ -100,7 +101,7 @@ class HybridController:
         self.reinit = reinit
         self.max_generators = max_generators or 8 * n
         self.tube_tol = tube_tol
-        self.best_effort = best_effort
+        self.best_effort = [best_effort] if isinstance(best_effort, TubeMPC) else best_effort
         self._goal: dict = {}
         self._AK: dict = {}                   # mode key -> A - B K_e
         self._W = np.diag(mpc.eps)            # generators of W
@@ -187,12 +188,13 @@ class HybridController:
         as it is (the nominal is reset to x, so the feedback term is zero; ``mode`` is None for
         the gain and the hold)."""
         g = self._goal
-        if self.best_effort is not None and g.get("locate") is not None:
-            for N in dict.fromkeys((self.best_effort.N, 1)):
-                sol = self.best_effort.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"],
-                                                     g["u_ref"], horizon=N)
-                if sol.status == Status.BEST_EFFORT:
-                    return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]
+        if self.best_effort and g.get("locate") is not None:
+            for mpc in self.best_effort:
+                for N in dict.fromkeys((mpc.N, 1)):
+                    sol = mpc.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"], g["u_ref"],
+                                            horizon=N)
+                    if sol.status == Status.BEST_EFFORT:
+                        return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]
             md = g["locate"](np.concatenate([x, g["u_ref"]]))
             if md is not None:
                 u = g["u_ref"] - self._gain(md) @ (x - g["x_ref"])

@@ -559,35 +559,49 @@ class TubeMPC:
                       max_iter: int = 3) -> MPCSolution:
         """The best-effort QP: the mode-sequence iteration of ``solve_sequence`` without its final,
         cell-constrained solve. Each step uses its rolled-out cell's affine map; the domain, the
-        input box and the guards are hard rows (tightened by this MPC's tube: none for a best-effort
-        MPC built with ``w_bound=0``), the cell rows are dropped and there is no terminal set. A
-        solved QP has status BEST_EFFORT: its first input respects the hard rows for the model, but
-        nothing is certified (the real pair may leave the cells the prediction used)."""
+        input box and the guards are hard rows (tightened by this MPC's tube: a one-step margin
+        W, or none with ``w_bound=0``), the cell rows are dropped and there is no terminal set.
+        The iteration starts from ``u_init`` (default u_ref held) and, where that gives no
+        solution whose rollout keeps its cells ("consistent"), from each corner of the input box
+        held (m <= 3): a cell's map extrapolated far outside the cell can make a feasible problem
+        look infeasible. The first consistent solution is returned, else the cheapest solved one.
+        A solved QP has status BEST_EFFORT: its first input respects the hard rows for the model,
+        but nothing is certified (the cell rows are dropped, so a step may leave its cell)."""
         t_start = time.perf_counter()
         N = self.N if horizon is None else int(horizon)
         x0 = _vec(x0, self.n, "x0")
         x_ref, u_ref = self._refs(x_ref, u_ref)
-        U = np.tile(u_ref, (N, 1)) if u_init is None else np.array(u_init, float).reshape(-1, self.m)
-        if U.shape[0] < N:
-            U = np.vstack([U, np.tile(U[-1] if len(U) else u_ref, (N - U.shape[0], 1))])
-        U = np.clip(U[:N], self.u_low, self.u_high)
-        modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
-        if modes is None:
-            return MPCSolution(Status.INFEASIBLE, None, None, [], N, qp_status="no mode at x0",
-                               solve_time=time.perf_counter() - t_start)
-        best, solves = None, 0
-        for _ in range(max_iter):
-            s = self.solve(x0, modes, None, x_ref, u_ref, cell_constraints=False)
-            solves += 1
-            if not s.ok:
+        starts = [np.tile(u_ref, (N, 1)) if u_init is None else np.array(u_init, float).reshape(-1, self.m)]
+        if self.m <= 3:
+            corners = np.array(np.meshgrid(*[[0, 1]] * self.m, indexing="ij")).reshape(self.m, -1).T
+            starts += [np.tile(np.where(c, self.u_high, self.u_low), (N, 1)) for c in corners]
+        best, solves, last = None, 0, None
+        for U in starts:
+            if U.shape[0] < N:
+                U = np.vstack([U, np.tile(U[-1] if len(U) else u_ref, (N - U.shape[0], 1))])
+            U = np.clip(U[:N], self.u_low, self.u_high)
+            modes, _ = self.rollout_modes(x0, U, locate, allowed, current_mode)
+            if modes is None:
+                continue
+            for _ in range(max_iter):
+                s = last = self.solve(x0, modes, None, x_ref, u_ref, cell_constraints=False)
+                solves += 1
+                if not s.ok:
+                    break
+                new_modes, _ = self.rollout_modes(x0, s.u_bar, locate, allowed, current_mode)
+                s.info["consistent"] = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
+                if best is None or (s.info["consistent"], -s.cost) > (best.info["consistent"], -best.cost):
+                    best = s
+                if s.info["consistent"]:
+                    break
+                modes = new_modes
+            if best is not None and best.info["consistent"]:
                 break
-            best = s
-            new_modes, _ = self.rollout_modes(x0, s.u_bar, locate, allowed, current_mode)
-            if [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]:
-                break
-            modes = new_modes
-        sol = best if best is not None else s
-        if best is not None:
+        if best is None:
+            sol = last if last is not None else MPCSolution(Status.INFEASIBLE, None, None, [], N,
+                                                            qp_status="no mode at x0")
+        else:
+            sol = best
             sol.status = Status.BEST_EFFORT
         sol.qp_solves = solves
         sol.solve_time = time.perf_counter() - t_start
