@@ -3,11 +3,21 @@
 
     python evaluate.py                       # all benchmarks, default preset
     python evaluate.py --benchmark pendulum --preset quick --seeds 2
+    python evaluate.py --agent all --backend dask --address tcp://HOST:8786 --out /shared/results
+    python evaluate.py --agent all --resume      # after a crash or Ctrl-C: only the missing units
 
 For each benchmark it learns the abstraction agent once per seed (for the pendulum once per seed
 and disturbance level), runs the episodes with the shared evaluation loop, and writes into
 ``<out>/<benchmark>/``: ``results.json`` (every rate, timing and error statistic, with the
 paper's figures beside ours), ``table.md`` / ``table.csv`` (the paper-style table) and PNG figures.
+
+Work is split into units, one per (benchmark, agent, preset, seed): learn that agent and run its
+episodes. Units run in local processes (``--backend local``, joblib) or on a Dask cluster
+(``--backend dask``, see agents/sweep.py); each finished unit is written at once to
+``<out>/<benchmark>/units/<agent>-<preset>-seed<k>.json`` (seed 0's abstraction agent to
+``<out>/<benchmark>/agent_seed0/``), and the tables are built from those files, so ``--resume``
+after an interruption computes only the units that are missing, made with another configuration
+or code version, or corrupt.
 
 Definitions used in the tables:
 * error statistics (Tables 1-3): per step, real minus nominal state (x_k - x_bar_k, x_bar_k the
@@ -41,6 +51,9 @@ AGENTS = ("abstraction", "sac", "td3", "ppo")
 DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5}
 DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2, "full": 2}
 DEFAULT_JOBS = max(1, os.cpu_count() or 1)
+BACKENDS = ("local", "dask")
+#: the source a unit's result depends on (hashed into its code version, agents/sweep.py)
+UNIT_CODE = ("evaluate.py", "agents", "na_envs", "assets")
 
 
 def parse_args(argv=None):
@@ -62,9 +75,24 @@ def parse_args(argv=None):
                    help=f"episodes per seed, from a fixed list of initial states (default: {DEFAULT_EPISODES})")
     p.add_argument("--out", default="results", help="output folder (default: results/)")
     p.add_argument("--jobs", type=int, default=DEFAULT_JOBS,
-                   help="parallel processes (joblib) for the abstraction agent's seeds and the RL "
-                        "baselines' training runs; results do not depend on it "
+                   help="parallel processes (joblib) for the units with --backend local, or the "
+                        "number of one-thread workers of the local cluster with --backend dask and "
+                        "no --address; results do not depend on it "
                         f"(default: the number of cores, {DEFAULT_JOBS})")
+    p.add_argument("--backend", default="local", choices=BACKENDS,
+                   help="where the units (benchmark, agent, preset, seed) run: 'local' processes "
+                        "(joblib, --jobs of them) or a 'dask' cluster: the one at --address, or "
+                        "without it a local cluster of --jobs one-thread workers (needs "
+                        "pip install -e '.[distributed]'); results do not depend on it "
+                        "(default: local)")
+    p.add_argument("--address", default=None,
+                   help="scheduler address of a running Dask cluster, e.g. tcp://10.0.0.1:8786 "
+                        "(with --backend dask; --out must then be a path the workers can write "
+                        "to, e.g. a shared filesystem, for the RL model cache)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the units already written to --out whose configuration (agent and "
+                        "environment config, episodes, code version) matches; compute the rest "
+                        "(missing, stale or corrupt files are reported and computed again)")
     p.add_argument("--agent", default="abstraction",
                    help="comma-separated agents among abstraction, sac, td3, ppo, or 'all': the RL "
                         "baselines (stable-baselines3) run on the same environments, seeds and "
@@ -120,6 +148,13 @@ def parse_args(argv=None):
         p.error(f"--episodes must be >= 1, got {args.episodes}")
     if args.jobs < 1:
         p.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.address and args.backend != "dask":
+        p.error("--address needs --backend dask")
+    if args.backend == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            p.error("--backend dask needs Dask distributed: pip install -e '.[distributed]'")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         p.error(f"--out {str(out)!r} exists and is not a folder")
@@ -322,26 +357,137 @@ def _rates_rows(res):
     return rows
 
 
-# --------------------------------------------------------------------------- benchmarks
-def _run_seeds(benchmark, args, variants=None, out_dir=None):
-    from joblib import Parallel, delayed
+# --------------------------------------------------------------------------- units
+def _rl_budget(preset_name):
+    """The RL budget preset of an evaluate.py preset (the paper gives none for the baselines)."""
+    return "default" if preset_name == "paper" else preset_name
 
-    from tqdm.auto import tqdm
 
-    seeds = range(args.seeds)
-    jobs = min(args.jobs, args.seeds)
-    if jobs > 1:
-        agent_dir = None if out_dir is None else Path(out_dir) / "agent_seed0"
-        runs = Parallel(n_jobs=jobs, return_as="generator")(
-            delayed(run_seed)(benchmark, args.preset, s, args.episodes, variants, False, agent_dir,
-                              args.env_kwargs)
-            for s in seeds)
-        outs = list(tqdm(runs, total=len(seeds), desc=f"{benchmark} ({jobs} jobs)", leave=False))
-    else:
-        outs = [run_seed(benchmark, args.preset, s, args.episodes, variants,
-                         env_kwargs=args.env_kwargs)
-                for s in tqdm(seeds, desc=benchmark, leave=False)]
+def _agent_preset(preset_name):
+    """The abstraction agent's preset of an evaluate.py preset."""
+    return "default" if preset_name == "full" else preset_name
+
+
+def _abstraction_variants(benchmark):
+    """[label, env kwargs] of the environments one abstraction unit runs on (see run_seed)."""
+    if benchmark != "pendulum":
+        return None
+    from agents.suite import PENDULUM_DISTURBANCES, PENDULUM_LEVELS
+
+    return [[f"{level}/{kind}", {"w_max": level, "disturbance": kind}]
+            for level in PENDULUM_LEVELS for kind in PENDULUM_DISTURBANCES]
+
+
+def code_version():
+    """This checkout's code version (agents/sweep.py: package version, SHA-256 of the source,
+    library versions), part of every unit's configuration."""
+    from agents.sweep import code_version as version
+
+    return version(Path(__file__).resolve().parent, UNIT_CODE)
+
+
+def sweep_units(args):
+    """The units of this run, in order: per benchmark, per agent, per seed. A unit's config
+    (hashed; what ``--resume`` compares) is its spec, the agent's full config, the benchmark's
+    environment and the code version."""
+    from dataclasses import asdict
+
+    from agents.sweep import Unit
+
+    out = Path(args.out).resolve()
+    code = code_version()
+    units = []
+    for name in args.benchmarks:
+        bench = benchmark_of(name, args.env_kwargs)
+        env = {"env_id": bench.env_id, "env_kwargs": bench.env_kwargs, "success_kind": bench.success_kind}
+        for agent in args.agents:
+            for seed in range(args.seeds):
+                unit = {"benchmark": name, "agent": agent, "preset": args.preset, "seed": seed}
+                spec = {**unit, "episodes": args.episodes, "env_kwargs": dict(args.env_kwargs)}
+                artefacts = None
+                if agent == "abstraction":
+                    from agents.abstraction.config import preset
+
+                    spec["variants"] = _abstraction_variants(name)
+                    agent_config = json.loads(preset(name, _agent_preset(args.preset)).to_json())
+                    artefacts = out / name / "agent_seed0" if seed == 0 else None
+                else:
+                    from agents.baselines import BaselineConfig, baseline_config
+
+                    budget = _baseline_budget(name, agent, _rl_budget(args.preset), seed, args.env_kwargs)
+                    config = budget if isinstance(budget, BaselineConfig) else \
+                        baseline_config(name, agent, budget, seed)
+                    agent_config = asdict(config)
+                    spec["cache_dir"] = str(out / name / "baselines")
+                config = {**{k: v for k, v in spec.items() if k != "cache_dir"},
+                          "agent_config": agent_config, "environment": env, "code_version": code}
+                units.append(Unit(key=f"{name}/{agent}/{args.preset}/seed{seed}", unit=unit, spec=spec,
+                                  config=config, path=out / name / "units" / f"{agent}-{args.preset}-seed{seed}.json",
+                                  artefact_dir=artefacts))
+    return units
+
+
+def run_unit(spec):
+    """One unit (on a worker): learn the agent of (benchmark, agent, preset, seed) and run its
+    episodes; returns {"result": JSON-able, "files": {name: bytes}} (seed 0's saved abstraction
+    agent, for the figures). RL models go to the cache folder ``spec["cache_dir"]``."""
+    name, agent, seed = spec["benchmark"], spec["agent"], spec["seed"]
+    if agent == "abstraction":
+        import tempfile
+
+        from agents.sweep import pack_dir
+
+        with tempfile.TemporaryDirectory(prefix="na-unit-") as tmp:
+            agent_dir = Path(tmp) / "agent" if seed == 0 else None
+            out = run_seed(name, spec["preset"], seed, spec["episodes"], spec.get("variants"),
+                           keep_agent=False, agent_dir=agent_dir, env_kwargs=spec["env_kwargs"])
+            out.pop("_agent_dir", None)
+            files = pack_dir(agent_dir) if agent_dir is not None and agent_dir.is_dir() else {}
+        return {"result": out, "files": files}
+
+    import gymnasium
+
+    import na_envs  # noqa: F401  (registers the environments)
+    from agents.baselines import BaselineAgent
+    from agents.evaluation import initial_states, run_episode
+
+    bench = benchmark_of(name, spec["env_kwargs"])
+    budget = _baseline_budget(name, agent, _rl_budget(spec["preset"]), seed, spec["env_kwargs"])
+    model = BaselineAgent.train(name, agent, budget, seed, cache_dir=spec["cache_dir"])
+    env = gymnasium.make(bench.env_id, **bench.env_kwargs)
+    records = [run_episode(env, model, seed=1000 * seed + k, initial_state=x0,
+                           success_kind=bench.success_kind).summary()
+               for k, x0 in enumerate(initial_states(env, spec["episodes"], seed))]
+    env.close()
+    return {"result": {"seed": seed, "episodes": records, "offline_s": model.offline_seconds,
+                       "samples": model.samples, "learning_curve": model.info.get("learning_curve", []),
+                       "model_cached": bool(model.info.get("cached"))}}
+
+
+def _unit_results(benchmark, agent, args):
+    """The results of one benchmark's units of ``agent`` in seed order, from their unit files
+    (``_wall_s``: the unit's compute time). Seed 0's abstraction result points to its saved
+    agent (``_agent_dir``)."""
+    from agents.sweep import read_unit
+
+    outs = []
+    for u in sweep_units(args):
+        if u.unit["benchmark"] != benchmark or u.unit["agent"] != agent:
+            continue
+        status, data = read_unit(u)
+        if status != "done":
+            raise RuntimeError(f"unit {u.key}: {status} ({data})")
+        res = dict(data["result"], _wall_s=data.get("wall_s") or 0.0)
+        if u.artefact_dir is not None and data.get("files"):
+            res["_agent_dir"] = str(u.artefact_dir)
+        outs.append(res)
     return outs
+
+
+def _run_seeds(benchmark, args, variants=None, out_dir=None):
+    """The abstraction agent's per-seed results of ``benchmark``, from the unit files (the
+    units, ``variants`` included, were computed by the sweep in :func:`main`)."""
+    return _unit_results(benchmark, "abstraction", args)
 
 
 def _leg_joints(y):
@@ -413,9 +559,7 @@ def _append_rates(out_dir, res):
 def evaluate_pendulum(args, out_dir):
     from agents.suite import PENDULUM_DISTURBANCES, PENDULUM_LEVELS, get_benchmark
 
-    variants = [(f"{level}/{kind}", {"w_max": level, "disturbance": kind})
-                for level in PENDULUM_LEVELS for kind in PENDULUM_DISTURBANCES]
-    seeds_out = _run_seeds("pendulum", args, variants, out_dir)
+    seeds_out = _run_seeds("pendulum", args, out_dir=out_dir)
     per_level, all_seeds, fig_runs = {}, [], {}
     for level in PENDULUM_LEVELS:
         outs = []
@@ -532,58 +676,22 @@ def _baseline_budget(benchmark, algo, budget, seed, env_kwargs):
     return replace(config, env_kwargs={**config.env_kwargs, **env_kwargs})
 
 
-def _train_baseline(benchmark, algo, budget, seed, cache_dir):
-    """Train one baseline into the cache (worker of :func:`compare_baselines`)."""
-    from agents.baselines import train_baseline
-
-    train_baseline(benchmark, algo, budget, seed, cache_dir=cache_dir)
-
-
 def compare_baselines(benchmark, args, out_dir, abstraction=None):
-    """Train (or reuse from the cache) each RL baseline per seed, run it with the shared loop on
-    the same seeds and initial states as the abstraction agent, and write the comparison table
-    (comparison.md/.csv/.json) and the learning curves (learning_curves.png)."""
-    import gymnasium
-
-    from agents.baselines import BaselineAgent
+    """Write the comparison table (comparison.md/.csv/.json) and the learning curves
+    (learning_curves.png) of the RL baselines' units (each trained, or reused from the cache, and
+    run with the shared loop on the same seeds and initial states as the abstraction agent)."""
     from agents.comparison import comparison_markdown, comparison_rows, plot_learning_curves, write_comparison
-    from agents.evaluation import initial_states, run_episode
-
-    from tqdm.auto import tqdm
-
-    bench = benchmark_of(benchmark, args.env_kwargs)
-    preset_budget = "default" if args.preset == "paper" else args.preset
-
-    def budget(algo, seed):
-        return _baseline_budget(benchmark, algo, preset_budget, seed, args.env_kwargs)
 
     results, offline, samples, curves = {}, {}, {}, {}
     if abstraction is not None:
         results["abstraction"] = abstraction["episodes"]
         offline["abstraction"], samples["abstraction"] = abstraction["offline_s"], abstraction["samples"]
-    env = gymnasium.make(bench.env_id, **bench.env_kwargs)
-    algos = [a for a in args.agents if a != "abstraction"]
-    if args.jobs > 1:   # train every (algo, seed) into the cache in parallel; the loop below loads
-        from joblib import Parallel, delayed
-
-        runs = [(a, s) for a in algos for s in range(args.seeds)]
-        done = Parallel(n_jobs=args.jobs, return_as="generator")(
-            delayed(_train_baseline)(benchmark, a, budget(a, s), s, out_dir / "baselines")
-            for a, s in runs)
-        list(tqdm(done, total=len(runs), desc=f"{benchmark} RL training ({args.jobs} jobs)", leave=False))
-    for algo in algos:
-        records, times, n = [], [], []
-        curves[algo] = []
-        for seed in tqdm(range(args.seeds), desc=f"{benchmark} {algo}", leave=False):
-            agent = BaselineAgent.train(benchmark, algo, budget(algo, seed), seed,
-                                        cache_dir=out_dir / "baselines")
-            times.append(agent.offline_seconds)
-            n.append(agent.samples)
-            curves[algo].append(agent.info.get("learning_curve", []))
-            records += [run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
-                                    success_kind=bench.success_kind).summary()
-                        for k, x0 in enumerate(initial_states(env, args.episodes, seed))]
-        results[algo], offline[algo], samples[algo] = records, float(np.mean(times)), int(np.mean(n))
+    for algo in [a for a in args.agents if a != "abstraction"]:
+        runs = _unit_results(benchmark, algo, args)
+        results[algo] = [e for r in runs for e in r["episodes"]]
+        offline[algo] = float(np.mean([r["offline_s"] for r in runs]))
+        samples[algo] = int(np.mean([r["samples"] for r in runs]))
+        curves[algo] = [r["learning_curve"] for r in runs]
     rows = comparison_rows(results, offline, samples)
     title = f"{benchmark}: agents on the same seeds and initial states ({args.preset})"
     write_comparison(rows, out_dir, title=title)
@@ -605,13 +713,49 @@ def _jsonable(obj):
     return obj
 
 
+def _report_sweep(report, units):
+    """Say on stderr what the sweep did; returns the exit status (0, 1: units failed,
+    128 + signal: interrupted)."""
+    say = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    say(f"units: {len(report.done)} computed, {len(report.resumed)} taken from their files"
+        f" (--resume), {len(report.failed)} failed, of {len(units)} ({report.backend})")
+    for key, reason in report.failed:
+        say(f"  failed: {key}: {reason}")
+    if report.interrupted is not None:
+        import signal
+
+        name = signal.Signals(report.interrupted).name
+        say(f"interrupted by {name}: lost the {len(report.lost)} unit(s) in flight"
+            + (": " + ", ".join(report.lost) if report.lost else ""))
+        say(f"the {len(report.done) + len(report.resumed)} finished unit(s) are in their files; "
+            "run the same command with --resume to compute only the rest")
+        return 128 + int(report.interrupted)
+    if report.failed:
+        say("the other units are in their files; run the same command with --resume to retry the failed ones")
+    return 1 if report.failed else 0
+
+
 def main(argv=None):
+    from agents.sweep import git_commit, run_units
+
     args = parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
+    units = sweep_units(args)
+    report = run_units(units, "evaluate:run_unit", backend=args.backend, jobs=args.jobs,
+                       address=args.address, resume=args.resume, code_include=UNIT_CODE,
+                       git=git_commit(Path(__file__).resolve().parent))
+    status = _report_sweep(report, units)
+    if report.interrupted is not None:
+        return status
+    incomplete = {key.split("/")[0] for key, _ in report.failed}
     summary = {}
     for name in args.benchmarks:
+        if name in incomplete:
+            print(f"\n## {name}: units failed, no tables written (see above)\n")
+            summary[name] = {"success_rate": None, "failed": True}
+            continue
         t0 = time.perf_counter()
         bdir = out / name
         bdir.mkdir(parents=True, exist_ok=True)
@@ -623,7 +767,9 @@ def main(argv=None):
                 res, text = evaluate_benchmark(name, args, bdir)
         if any(a != "abstraction" for a in args.agents):
             text += "\n\n" + compare_baselines(name, args, bdir, res and res["_comparison"])
-        total = time.perf_counter() - t0
+        # compute time of the benchmark's units (wherever and whenever they ran) + tabulation
+        compute = sum(r["_wall_s"] for a in args.agents for r in _unit_results(name, a, args))
+        total = compute + time.perf_counter() - t0
         if res is not None:
             res["timing"]["total_s"] = total
             res["env_kwargs"] = args.env_kwargs
@@ -633,7 +779,7 @@ def main(argv=None):
         print(text)
         summary[name] = {"success_rate": None if res is None else res["success_rate"], "total_s": total}
     print(f"\nwrote {out}/ in {time.perf_counter() - t_all:.0f} s: " + json.dumps(summary))
-    return 0
+    return status
 
 
 if __name__ == "__main__":
