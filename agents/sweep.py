@@ -486,10 +486,14 @@ def run_units(units, runner: str, backend="local", jobs=1, address=None, resume=
                unit="unit", disable=not progress, leave=False, file=sys.stderr)
     running: dict = {}          # future (or the unit key, in process) -> unit
 
+    shown = [None]
+
     def show():
-        bar.set_postfix_str(f"done {len(report.done) + len(report.resumed)}, running {len(running)}, "
-                            f"failed {len(report.failed)}"
-                            + (f", resumed {len(report.resumed)}" if report.resumed else ""))
+        text = (f"done {len(report.done) + len(report.resumed)}, running {len(running)}, "
+                f"failed {len(report.failed)}" + (f", resumed {len(report.resumed)}" if report.resumed else ""))
+        if text != shown[0]:        # redraw on a change only (a log file gets no flood)
+            shown[0] = text
+            bar.set_postfix_str(text)
 
     def finished(u, payload):
         write_unit(u, payload, git)

@@ -40,7 +40,8 @@ def test_out_that_is_a_file_is_refused(tmp_path, capsys):
 def test_help_explains_every_flag():
     out = subprocess.run([sys.executable, "evaluate.py", "--help"], capture_output=True, text=True,
                          check=True).stdout
-    for flag in ("--benchmark", "--preset", "--seeds", "--episodes", "--out", "--jobs", "--agent"):
+    for flag in ("--benchmark", "--preset", "--seeds", "--episodes", "--out", "--jobs", "--agent",
+                 "--backend", "--address", "--resume"):
         assert flag in out
 
 
