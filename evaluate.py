@@ -17,7 +17,8 @@ episodes. Units run in local processes (``--backend local``, joblib) or on a Das
 ``<out>/<benchmark>/units/<agent>-<preset>-seed<k>.json`` (seed 0's abstraction agent to
 ``<out>/<benchmark>/agent_seed0/``), and the tables are built from those files, so ``--resume``
 after an interruption computes only the units that are missing, made with another configuration
-or code version, or corrupt.
+or code version, or corrupt. ``timing.total_s`` in results.json is the compute time of the
+benchmark's units (wherever and whenever they ran) plus the time to tabulate them.
 
 Definitions used in the tables:
 * error statistics (Tables 1-3): per step, real minus nominal state (x_k - x_bar_k, x_bar_k the
@@ -743,9 +744,13 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     units = sweep_units(args)
-    report = run_units(units, "evaluate:run_unit", backend=args.backend, jobs=args.jobs,
-                       address=args.address, resume=args.resume, code_include=UNIT_CODE,
-                       git=git_commit(Path(__file__).resolve().parent))
+    try:
+        report = run_units(units, "evaluate:run_unit", backend=args.backend, jobs=args.jobs,
+                           address=args.address, resume=args.resume, code_include=UNIT_CODE,
+                           git=git_commit(Path(__file__).resolve().parent))
+    except (OSError, TimeoutError) as err:    # no scheduler at --address, or no worker joined
+        print(f"evaluate.py: the Dask cluster at {args.address} cannot be used: {err}", file=sys.stderr)
+        return 2
     status = _report_sweep(report, units)
     if report.interrupted is not None:
         return status

@@ -95,14 +95,15 @@ def test_a_signal_loses_only_the_unit_in_flight(tmp_path):
     assert [u.path.exists() for u in units] == [True, False, False]
 
 
-def test_local_processes_interrupted_from_a_worker(tmp_path):
+@pytest.mark.parametrize("backend", ["local", "dask"])
+def test_a_pool_interrupted_from_a_worker_loses_the_units_in_flight(tmp_path, backend):
     units = toy_units(tmp_path, 3)
-    units[1].spec.update(after=str(units[0].path), signal_client=os.getpid(), sleep=30)
-    units[2].spec["sleep"] = 30                       # started when unit 0 was done: in flight
+    units[1].spec.update(after=str(units[0].path), signal_client=os.getpid(), sleep=120)
+    units[2].spec["sleep"] = 120                      # started when unit 0 was done: in flight
     t0 = time.perf_counter()
-    rep = sweep.run_units(units, TOY, jobs=2, code_include=TOY_CODE, progress=False)
+    rep = sweep.run_units(units, TOY, backend=backend, jobs=2, code_include=TOY_CODE, progress=False)
     assert rep.interrupted == signal.SIGTERM and rep.lost == ["toy/1", "toy/2"] and rep.done == ["toy/0"]
-    assert time.perf_counter() - t0 < 25, "the pool was not stopped"
+    assert time.perf_counter() - t0 < 90, "the pool waited for its units in flight"
     assert [u.path.exists() for u in units] == [True, False, False]
 
 
