@@ -288,8 +288,9 @@ def _execute_in(root, runner, spec, code_hash, code_include):
 
 # ------------------------------------------------------------------ backends
 
-class Interrupted(Exception):
-    """SIGINT or SIGTERM reached the client."""
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM reached the client (a BaseException, as KeyboardInterrupt is, so that
+    no ``except Exception`` in a unit running in process swallows it)."""
 
     def __init__(self, signum):
         super().__init__(signal.Signals(signum).name)
@@ -498,8 +499,8 @@ def run_units(units, runner: str, backend="local", jobs=1, address=None, resume=
     def finished(u, payload):
         write_unit(u, payload, git)
         report.done.append(u.key)
-        bar.update(1)
         show()
+        bar.update(1)
 
     def failed(u, err):
         reason = f"{type(err).__name__}: {err}"
