@@ -1,5 +1,4 @@
 """The abstraction agent end to end (pendulum, small preset) and its pure helpers."""
-import json
 
 import gymnasium
 import numpy as np
@@ -7,8 +6,8 @@ import pytest
 
 import na_envs  # noqa: F401
 from agents.abstraction.agent import AbstractionAgent, equilibrium_input
-from agents.abstraction.config import AgentConfig, preset
-from agents.abstraction.network import ReLUNetwork
+from agents.abstraction.config import preset
+from agents.abstraction.model.network import ReLUNetwork
 from agents.evaluation import run_episode
 
 
@@ -40,18 +39,6 @@ def test_equilibrium_input_respects_the_input_box():
     u, residual = equilibrium_input(_affine_net(A, B, c), np.zeros(1), [-1.0], [1.0])
     assert u[0] == pytest.approx(-1.0)
     assert residual == pytest.approx(4.0)
-
-
-def test_config_round_trip_and_bad_keys():
-    cfg = preset("vehicle", "default", horizon=7)
-    again = AgentConfig.from_dict(json.loads(cfg.to_json()))
-    assert again == cfg and again.horizon == 7
-    with pytest.raises(ValueError, match="nonsense"):
-        AgentConfig.from_dict({"nonsense": 1})
-    with pytest.raises(ValueError, match="bogus"):
-        preset("bogus")
-    with pytest.raises(ValueError, match="huge"):
-        preset("pendulum", "huge")
 
 
 @pytest.mark.parametrize("bad, match", [(dict(tracking="waypoint"), "tracking 'waypoint'"),
@@ -113,7 +100,7 @@ def test_untrained_agent_says_so():
 def test_transition_qp_edge_cost_is_a_valid_weight(pendulum_agent):
     """The dynamics-based edge cost (DESIGN.md, Planning) is >= 0 or inf, and finite for at least
     one facet neighbour of the initial cell (the pendulum can leave any cell)."""
-    from agents.abstraction.agent import TransitionQPCost
+    from agents.abstraction.planning.costs import TransitionQPCost
 
     _, agent, _ = pendulum_agent
     cost = TransitionQPCost(agent.mpc, agent.u_ref)
@@ -172,9 +159,41 @@ def test_trajectory_restart_replaces_a_nominal_that_runs_out_outside_the_target(
     assert first == 20 and not task.target.contains(np.asarray(plain[first]["x"]))
     log, restarts, rec = runs[True]
     steps = [i for i, e in enumerate(log) if e["restarted"]]
-    assert restarts == len(steps) >= 1 and steps[0] == 20 - cfg.horizon + 1
+    assert restarts == len(steps) >= 1 and steps[0] == 20 - cfg.control.horizon + 1
     assert not any(task.target.contains(np.asarray(log[i]["x"])) for i in steps)
     handover = [e["nominal"] for e in log].index("mpc") if any(e["nominal"] == "mpc" for e in log) \
         else len(log)
     assert handover > first and all(e["nominal"] == "trajectory" for e in log[:handover])
     assert rec.success
+
+
+def test_waypoint_route_survives_a_resized_tube(pendulum_agent):
+    """set_disturbance_bound rebuilds the controller, not the route along the plan."""
+    _, agent, _ = pendulum_agent
+    route, regions = agent.route, list(agent.route.regions)
+    agent.set_disturbance_bound(np.asarray(agent.report["disturbance_bound"], float))
+    assert agent.route is route and route.regions == regions and regions
+
+
+def test_preflight_diagnosis_passes_then_fails_when_eps_exceeds_the_input_authority(pendulum_agent):
+    from agents.abstraction.control.status import CERTIFIED
+    env, agent, _ = pendulum_agent
+    d = agent.report["diagnosis"]
+    assert d["certifiable"] and d["reasons"] == [] and set(d["first_step"]) == {"optimal"}
+    bound = np.asarray(agent.report["disturbance_bound"], float)
+    authority = np.asarray(d["authority"])
+    try:
+        with pytest.warns(RuntimeWarning, match="no certified tube"):
+            agent.set_disturbance_bound(np.array([0.0, 1.5 * authority[1]]))
+        bad = agent.report["diagnosis"]
+        assert not bad["certifiable"] and bad["epsilon_ratio"][1] > 1
+        assert any("input authority in theta_dot" in r for r in bad["reasons"])
+        # the controller cannot certify a step: best effort, never an input outside the box
+        run_episode(env, agent, seed=5, success_kind="reach_and_hold", max_steps=60)
+        log = agent.episode_log()
+        assert not any(s["status"] in CERTIFIED for s in log)
+        u = np.array([s["u"] for s in log])
+        assert np.all(u >= env.action_space.low) and np.all(u <= env.action_space.high)
+    finally:
+        agent.set_disturbance_bound(bound)
+    assert agent.report["diagnosis"]["certifiable"]

@@ -7,11 +7,14 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from agents.abstraction.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
-from agents.abstraction.network import ReLUNetwork
-from agents.abstraction.partition import CellComplex
-from agents.abstraction.planner import (
-    Plan, bco_plan, candidate_cells, cost_to_go, hamming, key_of, pattern_of, shortest_path)
+from agents.abstraction.planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost
+from agents.abstraction.model.network import ReLUNetwork
+from agents.abstraction.cells.partition import CellComplex
+from agents.abstraction.cells.keys import hamming, key_pattern, pattern_key
+from agents.abstraction.planning.bco import bco_plan
+from agents.abstraction.planning.moves import candidate_cells
+from agents.abstraction.planning.plan import Plan
+from agents.abstraction.planning.search import cost_to_go, shortest_path
 
 
 def make_complex(W1, b1, lower, upper, n_state, regions=None):
@@ -79,7 +82,7 @@ def assert_valid(plan, cx, start, targets, barrier, n_max, cost):
     for a, b, w in zip(plan.keys, plan.keys[1:], plan.edge_costs):
         assert 1 <= hamming(a, b) <= n_max
         assert b not in barrier
-        ca, cb = cx.cell(pattern_of(a)), cx.cell(pattern_of(b))
+        ca, cb = cx.cell(key_pattern(a)), cx.cell(key_pattern(b))
         assert ca is not None and cb is not None
         assert w == pytest.approx(cost(ca, cb))
     assert plan.total_cost == pytest.approx(sum(plan.edge_costs))
@@ -200,7 +203,7 @@ def test_walled_off_target_is_unreachable_for_both(n_max):
     assert sp.status == "unreachable" and math.isinf(sp.total_cost)
     bco = bco_plan(cx, start, target, barrier, GeometricCost(2), n_max=n_max, max_steps=50)
     assert bco.status == "stalled"
-    assert all(not 2 < cx.cell(pattern_of(k)).centre[0] < 4 for k in bco.keys)
+    assert all(not 2 < cx.cell(key_pattern(k)).centre[0] < 4 for k in bco.keys)
 
 
 def test_infinite_cost_edges_are_not_taken():
@@ -261,7 +264,7 @@ def test_cost_to_go_is_backward_dijkstra_with_forward_costs(seed):
         assert plan.total_cost == pytest.approx(opt)
         assert sum(plan.edge_costs) == pytest.approx(opt)
         for a, b, w in zip(plan.keys, plan.keys[1:], plan.edge_costs):
-            assert w == pytest.approx(cost(cx.cell(pattern_of(a)), cx.cell(pattern_of(b))))
+            assert w == pytest.approx(cost(cx.cell(key_pattern(a)), cx.cell(key_pattern(b))))
     back = type(ctg).from_dict(json.loads(json.dumps(ctg.to_dict())))
     assert back.value == ctg.value and back.next_key == ctg.next_key
 
@@ -279,9 +282,9 @@ def test_cost_to_go_within_explored_cells():
 
 def test_key_pattern_round_trip():
     p = np.array([True, False, True, True])
-    assert key_of(p) == "1011" and (pattern_of("1011") == p).all()
+    assert pattern_key(p) == "1011" and (key_pattern("1011") == p).all()
     with pytest.raises(ValueError):
-        pattern_of("10a")
+        key_pattern("10a")
 
 
 def test_multi_bit_moves_across_barrier_corners_only_in_flips_mode():
@@ -312,8 +315,8 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
     (x = 0.5, opposite orientation): crossing such a plane flips several bits at once and is ONE
     move.  Both candidate modes, the planners and networkx Dijkstra on the fully enumerated graph
     (edges: cells one..n_max hyperplanes apart) agree; the plan crosses a coincident plane."""
-    from agents.abstraction.labels import label_cells
-    from agents.abstraction.planner import move_distance
+    from agents.abstraction.cells.labels import label_cells
+    from agents.abstraction.planning.moves import move_distance
     rng = np.random.default_rng(seed)
     target = _box(0.5, 0.9, -0.3, 0.3)
     regions = [target, _box(-0.4, 0.5, 0.3, 0.8), _box(-0.4, 0.5, -0.8, -0.3)]
@@ -338,7 +341,7 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
         assert plan.total_cost == pytest.approx(opt)
         steps = list(zip(plan.keys, plan.keys[1:]))
         assert all(1 <= move_distance(cx, a, b) <= n_max for a, b in steps)
-        assert all(b not in barrier and cx.cell(pattern_of(b)) is not None for a, b in steps)
+        assert all(b not in barrier and cx.cell(key_pattern(b)) is not None for a, b in steps)
         assert plan.keys[-1] in targets
         if n_max == 1:
             assert any(hamming(a, b) > 1 for a, b in steps)     # a coincident crossing is used
@@ -356,7 +359,7 @@ def test_coincident_faces_keep_free_space_connected(seed, n_max):
 def test_barrier_key_gives_the_same_plans_and_builds_fewer_cells(seed):
     """labels.barrier_key() decides "barrier" from the pattern key exactly as is_barrier does on
     the cell; passed to the planners it only saves building barrier cells: same plans, fewer cells."""
-    from agents.abstraction.labels import label_cells
+    from agents.abstraction.cells.labels import label_cells
     rng = np.random.default_rng(seed)
     target = _box(0.5, 0.9, -0.3, 0.3)
     obstacles = [_box(-0.3, 0.2, -0.7, 0.6), _box(-0.9, -0.5, 0.4, 0.9)]
@@ -389,7 +392,7 @@ def test_barrier_key_gives_the_same_plans_and_builds_fewer_cells(seed):
 
 
 def test_barrier_key_is_none_without_refined_obstacles():
-    from agents.abstraction.labels import label_cells
+    from agents.abstraction.cells.labels import label_cells
     cx = grid_complex([1, 2, 3], [1, 2, 3], 4, 4)       # unrefined: barriers by the "meets" rule
     labels = label_cells(cx, initial_state=[0.5, 0.5], target=_box(3.2, 3.8, 3.2, 3.8),
                          obstacles=[_box(1.2, 2.8, 1.2, 2.8)])

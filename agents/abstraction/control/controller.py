@@ -13,8 +13,14 @@ Scheme (tube-MPC with a propagated nominal):
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
-  (status "fallback_shifted"); when it is used up, u_ref (or the last action) clipped to the input
-  box (status "fallback_hold"), and the nominal is re-initialised at the next step.  Never raises.
+  (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``, a tube-free
+  MPC of the same weights): its QP over the rolled-out cells with the domain, the input box and the
+  obstacle guards hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon,
+  then one step), status BEST_EFFORT; if that has no solution either, a stabilising gain toward the
+  reference, u = u_ref - K (x - x_ref) with the gain of the cell holding (x, u_ref), clipped to the
+  input box (FALLBACK_GAIN). Without ``best_effort`` (or where no cell holds the state), u_ref or
+  the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
+  re-initialised at the next step.  Never raises.
 * Saturation: u is clipped to [u_low, u_high]; ``saturations`` counts the steps where it happened.
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
@@ -29,14 +35,24 @@ from typing import Callable
 
 import numpy as np
 
-from .tube_mpc import MPCSolution, Terminal, TubeMPC, affine_map, mode_key, reduce_zonotope
+from .status import Status
+from .tube import Terminal, affine_map, mode_key, reduce_zonotope
+from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["HybridController", "StepInfo"]
+__all__ = ["HybridController", "StepInfo", "feedback_input"]
+
+
+def feedback_input(u_bar, K, x, x_bar, u_low, u_high, tol: float = 1e-12):
+    """The hybrid law (31, 52), u = u_bar - K (x - x_bar) (u_bar alone without a gain K), clipped
+    to the input box [u_low, u_high]; returns (u, whether a component was clipped by > tol)."""
+    u = u_bar - K @ (x - x_bar) if K is not None else np.array(u_bar, float)
+    u_sat = np.minimum(np.maximum(u, u_low), u_high)
+    return u_sat, bool((np.abs(u_sat - u) > tol).any())
 
 
 @dataclass
 class StepInfo:
-    status: str                     # QP/solution status or fallback_shifted / fallback_hold
+    status: Status                  # the solution's status or FALLBACK_SHIFTED / FALLBACK_HOLD
     mode: object                    # key of the mode of step 0
     x_bar: np.ndarray               # nominal state used at this step
     u_bar: np.ndarray
@@ -56,10 +72,13 @@ class HybridController:
     mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
     MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
+    best_effort: a TubeMPC (the same weights and boxes, ``w_bound=0``) for the best-effort mode, or
+    None (module docstring).
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
-                 max_generators: int | None = None, tube_tol: float = 1e-9):
+                 max_generators: int | None = None, tube_tol: float = 1e-9,
+                 best_effort: TubeMPC | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         self.mpc = mpc
@@ -81,6 +100,7 @@ class HybridController:
         self.reinit = reinit
         self.max_generators = max_generators or 8 * n
         self.tube_tol = tube_tol
+        self.best_effort = best_effort
         self._goal: dict = {}
         self._AK: dict = {}                   # mode key -> A - B K_e
         self._W = np.diag(mpc.eps)            # generators of W
@@ -161,6 +181,25 @@ class HybridController:
                                           current_mode=cur)
         return sol
 
+    def _without_solution(self, x):
+        """(status, u_bar, mode) when neither a solution nor a shifted plan exists: the
+        best-effort QP, the stabilising gain, or the hold (module docstring). ``u_bar`` is applied
+        as it is (the nominal is reset to x, so the feedback term is zero; ``mode`` is None for
+        the gain and the hold)."""
+        g = self._goal
+        if self.best_effort is not None and g.get("locate") is not None:
+            for N in dict.fromkeys((self.best_effort.N, 1)):
+                sol = self.best_effort.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"],
+                                                     g["u_ref"], horizon=N)
+                if sol.status == Status.BEST_EFFORT:
+                    return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]
+            md = g["locate"](np.concatenate([x, g["u_ref"]]))
+            if md is not None:
+                u = g["u_ref"] - self._gain(md) @ (x - g["x_ref"])
+                return Status.FALLBACK_GAIN, np.clip(u, self.u_low, self.u_high), None
+        u_bar = g["u_ref"] if self.last_u is None else self.last_u
+        return Status.FALLBACK_HOLD, np.clip(u_bar, self.u_low, self.u_high), None
+
     # ------------------------------------------------------------ step
     def step(self, x):
         """One control step at measured state x -> (u, StepInfo).  Never raises on solver failure."""
@@ -193,14 +232,14 @@ class HybridController:
             # solve_transition found sol.horizon the shortest exact horizon: next step's shifted
             # problem misses the terminal constraint below sol.horizon - 1
             self._min_exact = sol.horizon - 1 if (
-                self._own_gain and self._goal["mode"] is not None and sol.status == "optimal") \
+                self._own_gain and self._goal["mode"] is not None and sol.status == Status.OPTIMAL) \
                 else None
         else:
             self.fallbacks += 1
             self._min_exact = None
             p, k = self.plan, self._plan_step + 1
             if p is not None and p.u_bar is not None and k < len(p.u_bar):
-                status = "fallback_shifted"
+                status = Status.FALLBACK_SHIFTED
                 self._plan_step = k
                 u_bar, x_next, md = p.u_bar[k], p.x_bar[k + 1], p.modes[k]
                 # the shifted plan's nominal is where the nominal would be: keep tracking it
@@ -210,15 +249,11 @@ class HybridController:
                 if x_bar_saved is None or not np.allclose(x_bar_saved, p.x_bar[k]):
                     self.E = np.zeros((self.mpc.n, 0))
             else:
-                status = "fallback_hold"
-                u_bar = self._goal["u_ref"] if self.last_u is None else self.last_u
-                u_bar = np.clip(u_bar, self.u_low, self.u_high)
-                x_next, md, box = None, None, self._error_box()
+                status, u_bar, md = self._without_solution(x)
+                x_next, box = None, self._error_box()
                 self.plan = None
         K = self._gain(md) if md is not None else None
-        u = u_bar - K @ (x - self.x_bar) if K is not None else np.array(u_bar, float)
-        u_sat = np.minimum(np.maximum(u, self.u_low), self.u_high)
-        saturated = bool((np.abs(u_sat - u) > 1e-12).any())
+        u_sat, saturated = feedback_input(u_bar, K, x, self.x_bar, self.u_low, self.u_high)
         self.saturations += saturated
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
                         np.array(u_bar, float), np.array(box, float), saturated, reinit,
