@@ -47,6 +47,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
+from agents.abstraction.control.status import CERTIFIED, UNCERTIFIED  # noqa: E402
+
 PRESETS = ("quick", "default", "paper", "full")
 AGENTS = ("abstraction", "sac", "td3", "ppo")
 DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5}
@@ -185,6 +187,11 @@ def _step_rates(logs):
         "tube_containment_rate": float(np.mean(tube)) if tube else None,
         "saturation_rate": float(np.mean([s["saturated"] for s in steps])),
         "qp_fallback_rate": float(np.mean([s["status"].startswith("fallback") for s in steps])),
+        # per-step certification (agents.abstraction.control.status): solved as posed with the
+        # scheme's tube / a nominal that is not certified / best effort (part of uncertified)
+        "certified_step_rate": float(np.mean([s["status"] in CERTIFIED for s in steps])),
+        "uncertified_step_rate": float(np.mean([s["status"] in UNCERTIFIED for s in steps])),
+        "best_effort_rate": float(np.mean([s["status"] == "best_effort" for s in steps])),
         "reinit_rate": float(np.mean([s["reinitialised"] for s in steps])),
         "control_step_ms_median": float(np.median([s["solve_ms"] for s in steps])),
         "control_step_ms_p99": float(np.percentile([s["solve_ms"] for s in steps], 99)),
@@ -260,7 +267,9 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
                                success_kind=bench.success_kind)
                    for k, x0 in enumerate(initial_states(env, episodes, seed))]
         runs[label] = {"episodes": [r.summary() for r in records], "logs": [r.agent_log for r in records],
-                       "states": [r.states.tolist() for r in records], "epsilon": agent.epsilon.tolist()}
+                       "states": [r.states.tolist() for r in records], "epsilon": agent.epsilon.tolist(),
+                       "diagnosis": agent.report["diagnosis"],
+                       "closed_loop_error": _closed_loop_error(agent, records)}
     report = dict(agent.report)
     report["timing"]["offline_s"] = offline_s
     out = {
@@ -268,7 +277,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
         "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
         "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
         "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else None,
-        "gains": {k: g.source for k, g in agent._gains.items()},
+        "gains": {k: g.summary() for k, g in agent._gains.items()},
     }
     if seed == 0 and keep_agent:
         out["_agent"] = agent           # for the partition/loss figures (in-process runs only)
@@ -276,6 +285,24 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
         agent.save(agent_dir)
         out["_agent_dir"] = str(agent_dir)
     return out
+
+
+def _closed_loop_error(agent, records):
+    """eps's coverage on the transitions the closed loop visited: per step, whether the real next
+    state lay within eps of the network's prediction at the applied (x, u) in every dimension,
+    and the largest error per dimension (DESIGN.md: the closed loop does not visit the sampling
+    law, so the held-out statement need not hold there)."""
+    X = [r.states[:-1] for r in records if len(r.actions)]
+    if not X:
+        return {"n": 0, "coverage": None, "max": None}
+    X = np.vstack(X)
+    U = np.vstack([r.actions for r in records if len(r.actions)])
+    Xn = np.vstack([r.states[1:] for r in records if len(r.actions)])
+    keep = np.all(np.isfinite(Xn), axis=1)
+    err = np.abs(Xn[keep] - agent.network.forward(np.hstack([X[keep], U[keep]])))
+    inside = np.all(err <= agent.epsilon, axis=1)
+    return {"n": int(keep.sum()), "coverage": float(inside.mean()) if inside.size else None,
+            "max": err.max(0).tolist() if err.size else None}
 
 
 def _variant(seeds_out, label):
@@ -305,6 +332,10 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     on_plan = [s["plan_cells"] for s in ok if s["plan_cells"] is not None]
     failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**p["exact"])}
                  for s, p in zip(ok, plans) if p["exact"] is not None and p["exact"]["status"] != "reached"]
+    failures += [_episode_failure(s["seed"], e) for s in ok for e in s.get("episodes", [])
+                 if not e["success"]]
+    diagnoses = [{"seed": s["seed"], **(s.get("diagnosis") or s["report"].get("diagnosis") or {})}
+                 for s in ok]
     timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "gains_s", "trajectory_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"].get(k, np.nan) for s in ok]))
               for k in timing_keys if any(k in s["report"]["timing"] for s in ok)}
@@ -333,13 +364,53 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
         "timing": {**timing,
                    "control_step_ms_median": rates.get("control_step_ms_median"),
                    "control_step_ms_p99": rates.get("control_step_ms_p99")},
-        "gain_sources": sorted({v for s in ok for v in s["gains"].values()}),
+        "gain_sources": sorted({g["source"] for s in ok for g in s["gains"].values()}),
+        "gains": _gain_report(ok),
+        "diagnosis": {"certifiable_seeds": sum(bool(d.get("certifiable")) for d in diagnoses),
+                      "seeds": len(diagnoses), "per_seed": diagnoses},
+        "error_bound": ok[0]["report"].get("error_bound") if ok else None,
+        "epsilon_closed_loop": _coverage([s.get("closed_loop_error") for s in ok]),
         "per_episode": eps,
         "paper": bench.paper_table,
     }
     if extra:
         res.update(extra)
     return res
+
+
+def _episode_failure(seed, e):
+    """A failed episode's record for ``failures``: when, where and what went wrong."""
+    out = {"seed": seed, "episode_seed": e["seed"], "step": e.get("first_violation_step"),
+           "state": e.get("first_violation_state")}
+    if e["violation"]:
+        state = ", ".join(f"{v:.4g}" for v in out["state"] or [])
+        out["reason"] = (f"violation ({', '.join(e['violation_kinds'])}) at step "
+                         f"{out['step']}, state [{state}]")
+    elif not e["reached"]:
+        out["step"], out["reason"] = e["steps"], f"target not reached within {e['steps']} steps"
+    else:
+        out["step"], out["reason"] = e["steps"], "reached the target but not in it at the end"
+    return out
+
+
+def _coverage(parts):
+    """Closed-loop coverage of eps pooled over seeds (``_closed_loop_error``)."""
+    parts = [p for p in parts if p and p["n"]]
+    n = sum(p["n"] for p in parts)
+    if not n:
+        return {"n": 0, "coverage": None, "max": None}
+    return {"n": n, "coverage": sum(p["coverage"] * p["n"] for p in parts) / n,
+            "max": np.max([p["max"] for p in parts], axis=0).tolist()}
+
+
+def _gain_report(seeds_ok):
+    """Per seed and cell (neuron pattern) the error gain's summary (minimax.RobustGain.summary),
+    with the counts per source and the largest rho(A - B K) per source."""
+    cells = [g for s in seeds_ok for g in s["gains"].values()]
+    sources = sorted({g["source"] for g in cells})
+    return {"count": {src: sum(g["source"] == src for g in cells) for src in sources},
+            "rho_max": {src: max(g["rho"] for g in cells if g["source"] == src) for src in sources},
+            "per_seed": {str(s["seed"]): s["gains"] for s in seeds_ok}}
 
 
 def _write_table(out_dir, title, header, rows):
@@ -361,8 +432,13 @@ def _fmt(v):
 
 def _rates_rows(res):
     keys = ("success_rate", "violation_rate", "tube_containment_rate", "model_validity_rate",
-            "saturation_rate", "qp_fallback_rate")
+            "certified_step_rate", "uncertified_step_rate", "best_effort_rate", "saturation_rate",
+            "qp_fallback_rate")
     rows = [[k, res.get(k)] for k in keys]
+    d = res["diagnosis"]
+    rows += [["pre-flight: certifiable seeds", f"{d['certifiable_seeds']}/{d['seeds']}"]]
+    rows += [["eps coverage, closed loop", res["epsilon_closed_loop"]["coverage"]]]
+    rows += [["gains (cells per source)", ", ".join(f"{k} {v}" for k, v in res["gains"]["count"].items())]]
     t = res["timing"]
     rows += [[k, t.get(k)] for k in ("data_s", "train_s", "partition_s", "plan_s", "gains_s",
                                      "trajectory_s", "control_step_ms_median", "control_step_ms_p99")
@@ -566,6 +642,9 @@ def evaluate_benchmark(benchmark, args, out_dir):
 def _append_rates(out_dir, res):
     rows = _rates_rows(res)
     md = ["| quantity | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in rows]
+    reasons = sorted({r for p in res["diagnosis"]["per_seed"] for r in p.get("reasons", [])})
+    if reasons:
+        md += ["", "Pre-flight diagnosis (not certifiable): " + "; ".join(reasons)]
     if res["failures"]:
         md += ["", "Failures: " + "; ".join(f"seed {f['seed']}: {f['reason']}" for f in res["failures"])]
     with open(out_dir / "table.md", "a") as f:

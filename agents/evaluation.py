@@ -32,6 +32,7 @@ class EpisodeRecord:
     violation_steps: int
     violation_kinds: list
     steps: int
+    first_violation_step: int | None
     time_to_target_s: float | None
     control_effort: float
     episode_return: float
@@ -52,6 +53,9 @@ class EpisodeRecord:
             "violation_steps": self.violation_steps,
             "violation_kinds": sorted(set(self.violation_kinds)),
             "steps": self.steps,
+            "first_violation_step": self.first_violation_step,
+            "first_violation_state": None if self.first_violation_step is None or self.states is None
+            else [float(v) for v in self.states[self.first_violation_step]],
             "time_to_target_s": self.time_to_target_s,
             "control_effort": self.control_effort,
             "return": self.episode_return,
@@ -128,5 +132,6 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
         seed=seed, initial_state=[float(v) for v in states[0]], success=bool(success),
         reached=bool(reached), final_in_target=in_target, violation=violation,
         violation_steps=violation_steps, violation_kinds=kinds, steps=steps,
+        first_violation_step=first_violation_step,
         time_to_target_s=time_to_target, control_effort=effort, episode_return=ret,
         controller_ms=ms, states=np.array(states), actions=np.array(actions), agent_log=log)

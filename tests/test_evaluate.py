@@ -75,7 +75,10 @@ def test_pendulum_quick_run_writes_the_schema_and_reaches(tmp_path, monkeypatch)
 def _seed_out(seed, status, reason, success):
     plan = {"status": status, "reason": reason, "cost": 1.0, "cells": 3, "expanded": 5, "seconds": 0.1}
     timing = {k: 0.0 for k in ("data_s", "train_s", "partition_s", "plan_s", "offline_s")}
-    return {"seed": seed, "episodes": [{"success": success, "violation": False}], "logs": [],
+    episode = {"seed": 1000 * seed, "success": success, "violation": False, "reached": success,
+               "final_in_target": success, "steps": 50, "violation_kinds": [],
+               "first_violation_step": None, "first_violation_state": None}
+    return {"seed": seed, "episodes": [episode], "logs": [],
             "report": {"timing": timing, "samples": 10, "epsilon": [0.1], "epsilon_bound": "b",
                        "error_heldout": {"max": [0.1]}, "plan": {"planner": "exact", "exact": plan, "bco": None}},
             "cells_built": 4, "plan_cells": 3, "gains": {}}
@@ -86,9 +89,10 @@ def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reas
              _seed_out(1, "unreachable", "every reachable cell explored", False),
              {"seed": 2, "failed": "TargetInObstacleError: target inside obstacle 0", "variants": {}}]
     res = evaluate.summarise("vehicle", seeds, "quick")
-    reasons = {f["seed"]: f["reason"] for f in res["failures"]}
-    assert reasons[1] == "plan unreachable: every reachable cell explored"
-    assert reasons[2].startswith("TargetInObstacleError")
+    reasons = [(f["seed"], f["reason"]) for f in res["failures"]]
+    assert (1, "plan unreachable: every reachable cell explored") in reasons
+    assert (1, "target not reached within 50 steps") in reasons       # its episode, too
+    assert [r for k, r in reasons if k == 2][0].startswith("TargetInObstacleError")
     assert res["episodes"] == 3 and res["success_rate"] == pytest.approx(1 / 3)
 
 
@@ -120,3 +124,31 @@ def test_env_kwargs_reach_every_environment_and_the_results(tmp_path):
     from agents.baselines import baseline_config
     plain = baseline_config("vehicle", "sac", "default", 0)
     assert config.env_kwargs["initial_state"] == start and config.hash != plain.hash
+
+
+def test_every_failed_episode_is_in_failures_with_when_and_where():
+    ok = _seed_out(0, "reached", "ok", True)
+    crash = _seed_out(1, "reached", "ok", False)
+    crash["episodes"][0].update(violation=True, violation_kinds=["out_of_domain"], steps=31,
+                                first_violation_step=31, first_violation_state=[2.6, 0.1, 0.2])
+    hold = _seed_out(2, "reached", "ok", False)
+    hold["episodes"][0].update(reached=True, final_in_target=False)
+    res = evaluate.summarise("vehicle", [ok, crash, hold], "quick")
+    by_seed = {f["seed"]: f for f in res["failures"]}
+    assert set(by_seed) == {1, 2}
+    assert by_seed[1]["step"] == 31 and by_seed[1]["state"] == [2.6, 0.1, 0.2]
+    assert "out_of_domain" in by_seed[1]["reason"] and "step 31" in by_seed[1]["reason"]
+    assert by_seed[1]["episode_seed"] == 1000
+    assert "not in it at the end" in by_seed[2]["reason"]
+
+
+def test_uncertified_and_fallback_steps_are_not_counted_as_certified():
+    statuses = ["optimal", "short_horizon", "relaxed", "uncertified", "best_effort",
+                "fallback_shifted", "fallback_gain", "fallback_hold"]
+    log = [{"status": st, "in_tube": True, "model_valid": True, "saturated": False,
+            "reinitialised": False, "solve_ms": 1.0} for st in statuses]
+    rates = evaluate._step_rates([log])
+    assert rates["certified_step_rate"] == pytest.approx(1 / 8)
+    assert rates["uncertified_step_rate"] == pytest.approx(4 / 8)
+    assert rates["best_effort_rate"] == pytest.approx(1 / 8)
+    assert rates["qp_fallback_rate"] == pytest.approx(3 / 8)

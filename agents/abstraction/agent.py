@@ -183,9 +183,27 @@ class AbstractionAgent:
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
             "timing": timing, "plan": self._plan_summary(),
             "trajectory": self._trajectory_summary(), "seed": self.seed,
+            "error_bound": self._error_bound_statement(len(val)),
         }
         self._report_diagnosis()
         return self
+
+    def _error_bound_statement(self, n_heldout: int) -> dict:
+        """What eps means (DESIGN.md, "eps"): per state dimension the largest error on N held-out
+        transitions. For a fresh transition drawn from the same sampling law (exchangeable with
+        the held-out ones), P(|error_j| <= held-out max_j) >= N/(N+1); with confidence 1 - beta the
+        probability of exceeding it is at most ln(1/beta)/N. eps is that max times the safety
+        factor plus the declared disturbance bound, so the statement holds for eps a fortiori; it
+        says nothing about the states the closed loop visits (evaluate.py measures that)."""
+        beta = self.config.error_bound.confidence_beta
+        return {"kind": self.config.error_bound.kind, "n_heldout": int(n_heldout), "beta": beta,
+                "coverage_at_least": n_heldout / (n_heldout + 1),
+                "violation_probability_at_most": float(np.log(1 / beta) / n_heldout),
+                "statement": f"for a fresh transition of the sampling law, P(|error_j| <= eps_j) >= "
+                             f"N/(N+1) = {n_heldout / (n_heldout + 1):.4f} per state dimension; with "
+                             f"confidence {1 - beta:g}, P(|error_j| > eps_j) <= ln(1/beta)/N = "
+                             f"{np.log(1 / beta) / n_heldout:.3g} (N = {n_heldout} held-out "
+                             "transitions); not a statement about the closed loop's states"}
 
     # ------------------------------------------------------------------ pre-flight diagnosis
     def diagnose(self, starts: int = 5) -> Diagnosis:

@@ -43,6 +43,7 @@ class ErrorBoundConfig:
 
     kind: str = "heldout_max"           # which bound sets W
     safety_factor: float = 1.5          # paper: tube radius 1.5 x max model error
+    confidence_beta: float = 1e-3       # confidence 1 - beta of the held-out bound's statement
 
 
 @dataclass(frozen=True)
