@@ -28,6 +28,9 @@ Python version. A git commit is recorded for information only (a worker's copy m
 or uncommitted edits; the source digest catches both). A worker checks that its own code version
 is the client's before it runs a unit, so a cluster with mixed installs fails loudly instead of
 mixing results.
+
+(Over 500 lines: the unit files, their hashing, the two back-ends and the signal handling share
+the one state of a run -- units done, running, failed, lost -- and are tested together.)
 """
 from __future__ import annotations
 
