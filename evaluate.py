@@ -253,8 +253,15 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     # (planner="none" makes no plan: nothing to report)
     plans = [s["report"]["plan"] for s in ok]
     on_plan = [s["plan_cells"] for s in ok if s["plan_cells"] is not None]
-    failures += [{"seed": s["seed"], "reason": "plan {status}: {reason}".format(**p["exact"])}
-                 for s, p in zip(ok, plans) if p["exact"] is not None and p["exact"]["status"] != "reached"]
+    # the planner the controller follows (report["plan"]["active"]; older reports: bco, else exact)
+    def active(p):
+        return p.get("active") if "active" in p else (p.get("bco") or p.get("exact"))
+
+    failures += [{"seed": s["seed"], "reason": "{planner} plan {status}: {reason}".format(
+                      planner=p["planner"], **active(p))}
+                 for s, p in zip(ok, plans) if active(p) is not None and active(p)["status"] != "reached"]
+    failures += [{"seed": s["seed"], "episode": k, "reason": _episode_failure(e)}
+                 for s in ok for k, e in enumerate(s.get("episodes", [])) if not e["success"]]
     timing_keys = ("data_s", "train_s", "partition_s", "plan_s", "gains_s", "trajectory_s", "offline_s")
     timing = {k: float(np.mean([s["report"]["timing"].get(k, np.nan) for s in ok]))
               for k in timing_keys if any(k in s["report"]["timing"] for s in ok)}
@@ -275,11 +282,14 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
                                 if ok else None},
         "cells": {"built": float(np.mean([s["cells_built"] for s in ok])) if ok else None,
                   "on_plan": float(np.mean(on_plan)) if on_plan else None},
+        # costs of failed plans are None (inf in the agent's report): a failure is no path cost
         "plan": {"planner": plans[0]["planner"] if ok else None,
-                 "cost": [(p["bco"] or p["exact"] or {}).get("cost") for p in plans],
-                 "exact_cost": [(p["exact"] or {}).get("cost") for p in plans],
-                 "bco_cost": [(p["bco"] or {}).get("cost") for p in plans],
-                 "status": [(p["exact"] or {}).get("status", "not planned") for p in plans]},
+                 "cost": [_plan_cost(active(p)) for p in plans],
+                 "status": [(active(p) or {}).get("status", "not planned") for p in plans],
+                 **{f"{name}_{what}": [(_plan_cost(p.get(name)) if what == "cost"
+                                        else (p.get(name) or {}).get("status", "not planned"))
+                                       for p in plans]
+                    for name in ("exact", "bco", "bco_guided") for what in ("cost", "status")}},
         "timing": {**timing,
                    "control_step_ms_median": rates.get("control_step_ms_median"),
                    "control_step_ms_p99": rates.get("control_step_ms_p99")},
@@ -290,6 +300,21 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
     if extra:
         res.update(extra)
     return res
+
+
+def _plan_cost(p):
+    """A reached plan's cost, else None (a failed plan has no path cost)."""
+    if not p or p.get("status") != "reached":
+        return None
+    c = p.get("cost")
+    return float(c) if c is not None and np.isfinite(float(c)) else None
+
+
+def _episode_failure(e) -> str:
+    """Why an episode failed, in words (violation kinds, or the step limit)."""
+    if e.get("violation"):
+        return f"violation ({', '.join(e.get('violation_kinds') or ['?'])}) after {e.get('steps')} steps"
+    return f"target not reached in {e.get('steps')} steps"
 
 
 def _write_table(out_dir, title, header, rows):
@@ -317,6 +342,13 @@ def _rates_rows(res):
     rows += [[k, t.get(k)] for k in ("data_s", "train_s", "partition_s", "plan_s", "gains_s",
                                      "trajectory_s", "control_step_ms_median", "control_step_ms_p99")
              if k in t]
+    plan = res.get("plan") or {}
+    for name, label in (("exact", "plan A* (cost; status)"), ("bco", "plan BCO Alg. 1 (cost; status)"),
+                        ("bco_guided", "plan guided BCO (cost; status)")):
+        if plan.get(f"{name}_status") and any(v != "not planned" for v in plan[f"{name}_status"]):
+            rows.append([label + (" [active]" if plan.get("planner") == name else ""),
+                         "; ".join(f"{_fmt(c) if c is not None else 'no path'} ({st})"
+                                   for c, st in zip(plan[f"{name}_cost"], plan[f"{name}_status"]))])
     rows += [["cells built (mean)", res["cells"]["built"]], ["cells on plan (mean)", res["cells"]["on_plan"]],
              ["samples", res["samples"]], ["epsilon", res["epsilon"]["per_state_dim"]]]
     return rows

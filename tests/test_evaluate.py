@@ -85,10 +85,27 @@ def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reas
              _seed_out(1, "unreachable", "every reachable cell explored", False),
              {"seed": 2, "failed": "TargetInObstacleError: target inside obstacle 0", "variants": {}}]
     res = evaluate.summarise("vehicle", seeds, "quick")
-    reasons = {f["seed"]: f["reason"] for f in res["failures"]}
-    assert reasons[1] == "plan unreachable: every reachable cell explored"
-    assert reasons[2].startswith("TargetInObstacleError")
+    reasons = {(f["seed"], f.get("episode")): f["reason"] for f in res["failures"]}
+    assert reasons[(1, None)] == "exact plan unreachable: every reachable cell explored"
+    assert reasons[(1, 0)] == "target not reached in None steps"      # the failed episode too
+    assert reasons[(2, None)].startswith("TargetInObstacleError")
     assert res["episodes"] == 3 and res["success_rate"] == pytest.approx(1 / 3)
+    assert res["plan"]["cost"] == [1.0, None]       # a failed plan has no path cost
+
+
+def test_failed_bco_is_reported_as_failed_not_as_a_cost():
+    """planner="bco" whose Alg. 1 walk stalls: a failure with its reason, no cost, status shown in
+    the table, though the exact plan reached."""
+    out = _seed_out(0, "reached", "ok", True)
+    stalled = {"status": "stalled", "reason": "stalled at 0101", "cost": float("inf"), "cells": 7,
+               "expanded": 6, "seconds": 0.1}
+    out["report"]["plan"].update(planner="bco", bco=stalled, active=stalled)
+    res = evaluate.summarise("vehicle", [out], "quick")
+    assert res["failures"] == [{"seed": 0, "reason": "bco plan stalled: stalled at 0101"}]
+    assert res["plan"]["status"] == ["stalled"] and res["plan"]["cost"] == [None]
+    assert res["plan"]["bco_cost"] == [None] and res["plan"]["exact_cost"] == [1.0]
+    rows = dict((r[0], r[1]) for r in evaluate._rates_rows(res))
+    assert rows["plan BCO Alg. 1 (cost; status) [active]"] == "no path (stalled)"
 
 
 def test_no_plan_is_no_failure():
@@ -100,7 +117,8 @@ def test_no_plan_is_no_failure():
                              "quick")
     assert [f["seed"] for f in res["failures"]] == [2]
     assert res["plan"]["status"] == ["not planned", "budget exhausted"]
-    assert res["plan"]["cost"] == [None, 1.0] and res["cells"]["on_plan"] == 3.0
+    # no plan, and a budget-exhausted plan: neither has a path cost
+    assert res["plan"]["cost"] == [None, None] and res["cells"]["on_plan"] == 3.0
 
 
 def test_env_kwargs_reach_every_environment_and_the_results(tmp_path):

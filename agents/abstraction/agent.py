@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -65,12 +66,15 @@ from .model.error_bound import heldout_errors
 from .model.network import ReLUNetwork
 from .cells.keys import key_pattern
 from .cells.partition import CellComplex
-from .planning.bco import bco_plan
+from .planning.bco import bco_plan, guided_bco_plan
+from .planning.geodesic import GeodesicHeuristic, plane_boxes
 from .planning.plan import Plan
 from .planning.route import WaypointRoute
 from .planning.search import shortest_path
 from .control.trajectory import TrajectoryTracker
 from .control.tube_mpc import MPCSolution, TubeMPC
+
+PLANNERS = ("exact", "bco", "bco_guided", "none")
 
 
 def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: int = 20):
@@ -104,11 +108,17 @@ class AbstractionAgent:
         if cfg.control.tracking not in ("waypoints", "target", "trajectory"):
             raise ValueError(f"unknown tracking {cfg.control.tracking!r}; expected 'waypoints', 'target' "
                              "or 'trajectory'")
-        if cfg.planning.planner not in ("exact", "bco", "none"):
-            raise ValueError(f"unknown planner {cfg.planning.planner!r}; expected 'exact', 'bco' or 'none'")
+        if cfg.planning.planner not in PLANNERS:
+            raise ValueError(f"unknown planner {cfg.planning.planner!r}; expected one of {PLANNERS}")
+        if cfg.planning.slice not in ("input", "joint"):
+            raise ValueError(f"unknown planning slice {cfg.planning.slice!r}; expected 'input' or 'joint'")
+        if not 0 < cfg.planning.slice_width <= 1:
+            raise ValueError(f"planning.slice_width must be in (0, 1], got {cfg.planning.slice_width!r}")
+        if cfg.planning.heuristic not in ("geodesic", "box"):
+            raise ValueError(f"unknown planning heuristic {cfg.planning.heuristic!r}; expected 'geodesic' or 'box'")
         if cfg.planning.planner == "none" and cfg.control.tracking == "waypoints":
             raise ValueError("tracking='waypoints' follows the plan's free regions: it needs "
-                             "planner 'exact' or 'bco', not 'none'")
+                             "planner 'exact', 'bco' or 'bco_guided', not 'none'")
         self.report: dict = {}
         self.network: ReLUNetwork | None = None
         self._log: list = []
@@ -117,6 +127,7 @@ class AbstractionAgent:
         self.trajectory = None
         self.seed = 0                   # learn's seed (seeds the sampled trajectory starts)
         self.route = None               # WaypointRoute, built with the controller
+        self.plan = self.bco = self.guided = None
         self.restarts = 0               # per episode: new trajectories (trajectory.restart)
 
     # ------------------------------------------------------------------ offline
@@ -157,13 +168,16 @@ class AbstractionAgent:
         self._build_abstraction()
         timing["partition_s"] = time.perf_counter() - t
         t = time.perf_counter()
-        self.plan = None if cfg.planning.planner == "none" else self._plan(self.labels.initial)
-        self.bco = None
-        if cfg.planning.planner == "bco":
-            self.bco = bco_plan(self.complex, self.labels.initial, self.labels.is_target,
-                                self.labels.is_barrier, self.cost, n_max=cfg.planning.n_max,
-                                max_steps=cfg.planning.max_expansions, barrier_key=self.labels.barrier_key())
+        self.plan = self.bco = self.guided = None
+        if cfg.planning.planner != "none":
+            self.plan = self._plan(self.labels.initial)
+            self.bco = self._plan(self.labels.initial, "bco")
+            self.guided = self._plan(self.labels.initial, "bco_guided")
         timing["plan_s"] = time.perf_counter() - t
+        active = self.active_plan
+        if active is not None and not active.reached:
+            warnings.warn(f"the {cfg.planning.planner} plan did not reach a target ({active.status}: "
+                          f"{active.reason}); the controller tracks the target without a path")
         self.route.set_plan(self.active_plan)
         t = time.perf_counter()
         self._precompute_gains(self.active_plan)
@@ -218,6 +232,14 @@ class AbstractionAgent:
         self.u_ref, self.u_ref_residual = equilibrium_input(self.network, self.x_goal,
                                                             task.action_low, task.action_high)
         self.labels = label_cells(self.complex, task, initial_input=self.u_ref)
+        self.plan_complex, self.plan_labels = self.complex, self.labels
+        if cfg.planning.slice == "input":
+            half = cfg.planning.slice_width * (upper[n:] - lower[n:]) / 2
+            lo_u = np.clip(self.u_ref - half, lower[n:], upper[n:] - 2 * half)
+            self.plan_complex = CellComplex(self.network, np.r_[lower[:n], lo_u],
+                                            np.r_[upper[:n], lo_u + 2 * half],
+                                            regions=regions if cfg.cells.refine_regions else None)
+            self.plan_labels = label_cells(self.plan_complex, task, initial_input=self.u_ref)
         self._gains: dict = {}          # per neuron pattern; kept when the tube is re-sized
         self._build_controller()
 
@@ -276,9 +298,14 @@ class AbstractionAgent:
             dims = np.flatnonzero(q > ratio * q.max())
             geometric = GeometricCost(n, dims=dims)
             self.cost = CachedCost(geometric)
-            if hasattr(task.target, "low"):         # A*: distance to the target box, admissible
-                self.heuristic = BoxDistanceHeuristic(geometric, task.target.low[dims],
-                                                      task.target.high[dims])
+            if hasattr(task.target, "low"):         # A*: admissible and consistent
+                low, high = task.target.low[dims], task.target.high[dims]
+                if cfg.planning.heuristic == "geodesic" and dims.size == 2:
+                    boxes = plane_boxes(task.obstacles if cfg.cells.refine_regions else (), dims,
+                                        task.state_low, task.state_high, low, high)
+                    self.heuristic = GeodesicHeuristic(geometric, low, high, boxes)
+                else:
+                    self.heuristic = BoxDistanceHeuristic(geometric, low, high)
         elif cfg.planning.edge_cost == "qp":
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
@@ -335,22 +362,58 @@ class AbstractionAgent:
         box = HPolytope(np.vstack([H[keep], np.eye(n), -np.eye(n)]), np.concatenate([h[keep], high, -low]))
         return np.asarray(box.chebyshev_ball()[0], float)
 
-    def _plan(self, start) -> Plan:
-        cfg = self.config
-        return shortest_path(self.complex, start, self.labels.is_target, self.labels.is_barrier,
-                             self.cost, n_max=cfg.planning.n_max, heuristic=self.heuristic,
-                             max_expansions=cfg.planning.max_expansions, barrier_key=self.labels.barrier_key())
+    def _plan(self, start, planner: str = "exact") -> Plan:
+        """A plan from ``start`` (a cell of the agent's complex) by ``planner``: "exact" (A*),
+        "bco" (Alg. 1 as printed) or "bco_guided" (:func:`guided_bco_plan`). All search one move
+        set (``planning.candidates``, multi-bit moves certified by ``segment_free``) over the
+        planning complex: with ``planning.slice="input"`` the joint cells meeting the input slab
+        at u_ref (same keys as the agent's complex: a cell meeting the slab is a non-empty joint
+        cell, facets met by the slab are joint facets); ValueError if ``start`` does not meet it."""
+        cfg, pc, lab = self.config.planning, self.plan_complex, self.plan_labels
+        cell = start if pc is self.complex else pc.cell(np.asarray(start.pattern, bool))
+        if cell is None:
+            raise ValueError(f"cell {start.key} does not meet the planning slice at u_ref={self.u_ref}")
+        kw = dict(barrier_key=lab.barrier_key(), certify=lab.segment_free)
+        if planner == "exact":
+            return shortest_path(pc, cell, lab.is_target, lab.is_barrier, self.cost, n_max=cfg.n_max,
+                                 heuristic=self.heuristic, max_expansions=cfg.max_expansions,
+                                 candidates=cfg.candidates, **kw)
+        mode = ("facets" if cfg.n_max == 1 else "flips") if cfg.candidates == "auto" else cfg.candidates
+        if planner == "bco":
+            return bco_plan(pc, cell, lab.is_target, lab.is_barrier, self.cost, n_max=cfg.n_max,
+                            max_steps=cfg.bco_max_steps, candidates=mode, **kw)
+        if planner == "bco_guided":
+            t = self._target_centre()
+            seed = pc.cell_at(np.r_[t, self.u_ref])
+            back = None
+            if isinstance(self.cost.cost, GeometricCost):      # consistent: a metric of centres
+                back = self.cost.cost
+            return guided_bco_plan(pc, cell, lab.is_target, lab.is_barrier, self.cost, n_max=cfg.n_max,
+                                   target_cells=[seed], start_heuristic=back, candidates=cfg.candidates,
+                                   max_cells=cfg.max_expansions, **kw)
+        raise ValueError(f"unknown planner {planner!r}; expected 'exact', 'bco' or 'bco_guided'")
 
     @property
     def active_plan(self) -> Plan | None:
-        return self.bco if self.bco is not None else self.plan
+        """The plan of ``planning.planner`` (None with "none"), reached or not: a failed plan is
+        never swapped for another; the route then has no regions and the report says so."""
+        return {"exact": self.plan, "bco": self.bco,
+                "bco_guided": getattr(self, "guided", None)}.get(self.config.planning.planner)
 
     def _plan_summary(self) -> dict:
         def one(p):
             return None if p is None else {"status": p.status, "reason": p.reason,
                                            "cost": p.total_cost, "cells": len(p.keys),
-                                           "expanded": p.expanded, "seconds": p.seconds}
+                                           "expanded": p.expanded, "seconds": p.seconds,
+                                           "method": p.method}
+        active = self.active_plan
+        tracking = self.config.control.tracking
+        if active is not None and not active.reached and tracking == "waypoints":
+            tracking = f"target (the {self.config.planning.planner} plan {active.status})"
         return {"planner": self.config.planning.planner, "exact": one(self.plan), "bco": one(self.bco),
+                "bco_guided": one(getattr(self, "guided", None)), "active": one(active),
+                "tracking": tracking, "slice": self.config.planning.slice,
+                "planning_cells_built": len(self.plan_complex.cells()),
                 "cells_built": len(self.complex.cells()) if hasattr(self.complex, "cells") else None}
 
     def _reference(self, x):
@@ -457,7 +520,8 @@ class AbstractionAgent:
         (d / "config.json").write_text(self.config.to_json())
         (d / "plan.json").write_text(json.dumps({
             "plan": None if self.plan is None else self.plan.to_dict(),
-            "bco": None if self.bco is None else self.bco.to_dict()}))
+            "bco": None if self.bco is None else self.bco.to_dict(),
+            "bco_guided": None if self.guided is None else self.guided.to_dict()}))
         (d / "report.json").write_text(json.dumps(self.report, indent=2, default=float))
         (d / "loss.json").write_text(json.dumps(getattr(self, "loss_history", {})))
         s = self.trajectory
@@ -478,6 +542,7 @@ class AbstractionAgent:
         plans = json.loads((d / "plan.json").read_text())
         agent.plan = None if plans["plan"] is None else Plan.from_dict(plans["plan"])
         agent.bco = None if plans["bco"] is None else Plan.from_dict(plans["bco"])
+        agent.guided = None if plans.get("bco_guided") is None else Plan.from_dict(plans["bco_guided"])
         loss = d / "loss.json"
         agent.loss_history = json.loads(loss.read_text()) if loss.exists() else {}
         agent.route.set_plan(agent.active_plan)

@@ -163,6 +163,33 @@ class CellLabels:
             return any("1" not in key[a:b] for a, b in spans)
         return is_barrier_key
 
+    def segment_free(self, a: Any, b: Any) -> bool:
+        """Certificate of a multi-bit move (section 4.3 with N_max >= 2): whether the segment
+        between the state parts of two cells' centres (or of two points) avoids the interior of
+        every obstacle. On a refined complex the barrier cells tile the obstacles, so a free
+        segment passes through free cells only; a move that jumps over an obstacle corner is
+        refused."""
+        n = self.complex.n_state
+        za = np.asarray(getattr(a, "centre", a), float)[:n]
+        zb = np.asarray(getattr(b, "centre", b), float)[:n]
+        d = zb - za
+        for H, h in self.obstacles:
+            # t in [0, 1] with H (za + t d) < h - tol on every row: the open interior is met
+            lo, hi = 0.0, 1.0
+            slope, gap = H @ d, h - self.tol - H @ za
+            for s, g in zip(slope, gap):
+                if abs(s) < 1e-15:
+                    if g <= 0:
+                        lo, hi = 1.0, 0.0
+                        break
+                elif s > 0:
+                    hi = min(hi, g / s)
+                else:
+                    lo = max(lo, g / s)
+            if lo < hi:
+                return False
+        return True
+
     def is_target(self, cell: Any) -> bool:
         if cell.key not in self._target:
             H, h = self.target

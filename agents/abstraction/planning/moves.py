@@ -104,7 +104,8 @@ def _lps(complex_: Any) -> int:
 def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips",
                     through: Callable[[Any], bool] | None = None,
                     memo: dict | None = None,
-                    skip_key: Callable[[str], bool] | None = None) -> Iterator[Any]:
+                    skip_key: Callable[[str], bool] | None = None,
+                    certify: Callable[[Any, Any], bool] | None = None) -> Iterator[Any]:
     """Non-empty cells S_n with 1 <= |S_m xor S_n| <= n_max from ``cell`` = S_m (see module doc).
 
     Yielded in order of the number of flipped bits, each cell once. Barrier filtering is left to
@@ -116,6 +117,13 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
     ``skip_key``: a predicate on pattern keys (e.g. "is a barrier", decided from the key); cells
     it accepts are not yielded and, where possible, not built (``complex.neighbours(skip_key=)``).
 
+    ``certify(S_m, S_n)``: the certificate of a move across more than one hyperplane (such cells
+    share no facet): only moves it accepts are yielded, in both modes (e.g.
+    :meth:`CellLabels.segment_free`: the segment between the centres avoids every obstacle).
+    The planners pass the same ``mode`` and ``certify`` to BCO and to the exact search, so both
+    search one move set. Single-hyperplane moves need none: for one hidden layer the segment
+    between two cells one flip apart crosses that hyperplane only.
+
     Coincident faces (``complex.plane_groups``: bits of several regions or neurons on one
     hyperplane, which a crossing flips together) count as ONE flip: ``"flips"`` flips whole groups
     and ``"facets"`` measures |S_m xor S_n| in hyperplanes (:func:`move_distance`); without such
@@ -125,6 +133,11 @@ def candidate_cells(complex_: Any, cell: Any, n_max: int = 1, mode: str = "flips
         raise ValueError(f"n_max must be an int >= 1, got {n_max!r}")
     if mode not in CANDIDATE_MODES:
         raise ValueError(f"candidate mode must be one of {CANDIDATE_MODES}, got {mode!r}")
+    if certify is not None and n_max > 1:
+        for other in candidate_cells(complex_, cell, n_max, mode, through, memo, skip_key):
+            if move_distance(complex_, cell, other) <= 1 or certify(cell, other):
+                yield other
+        return
     base = np.asarray(cell.pattern, dtype=bool)
     if mode == "flips":
         units = _flip_units(complex_, base.size)

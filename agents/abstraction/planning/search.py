@@ -6,7 +6,7 @@ import heapq
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Collection, Iterable
 
 
@@ -33,6 +33,7 @@ def shortest_path(
     max_expansions: int | None = None,
     candidates: str = "auto",
     barrier_key: Callable[[str], bool] | None = None,
+    certify: Callable[[Any, Any], bool] | None = None,
 ) -> Plan:
     """Dijkstra (A* with ``heuristic``) over the lazily built cell graph: the optimum of Def. 15.
 
@@ -43,6 +44,10 @@ def shortest_path(
     recognised when it is popped, so the returned cost is the minimum. Statuses: "reached",
     "unreachable" (every reachable cell explored), "budget exhausted" (``max_expansions`` hit).
     ``barrier_key``: as in :func:`bco_plan` (saves building barrier cells; same plan).
+    ``certify``: the certificate of multi-bit moves (:func:`.moves.candidate_cells`); pass the
+    same ``candidates`` and ``certify`` as to :func:`bco_plan` to compare like with like. Among
+    equal f = g + h the deeper cell (larger g) is expanded first: with a tight heuristic that
+    avoids expanding a whole plateau of ties.
     """
     if cost is None:
         raise ValueError("shortest_path needs a transition cost cost(from_cell, to_cell)")
@@ -64,10 +69,10 @@ def shortest_path(
     cells = {start_cell.key: start_cell}
     closed: set[str] = set()
     tie = itertools.count()
-    heap = [(h(start_cell), next(tie), start_cell.key)]
+    heap = [(h(start_cell), 0.0, next(tie), start_cell.key)]
     expanded = 0
     while heap:
-        _, _, key = heapq.heappop(heap)
+        _, _, _, key = heapq.heappop(heap)
         if key in closed:
             continue
         closed.add(key)
@@ -92,7 +97,7 @@ def shortest_path(
                                    f"no target within max_expansions={max_expansions}",
                                    expanded=expanded, method=method, n_max=n_max, cells=[start_cell]))
         expanded += 1
-        for nb in candidate_cells(complex_, cell, n_max, mode, free, memo, barrier_key):
+        for nb in candidate_cells(complex_, cell, n_max, mode, free, memo, barrier_key, certify):
             if nb.key in closed or is_barrier(nb):
                 continue
             c = meter(cell, nb)
@@ -103,7 +108,7 @@ def shortest_path(
                 g[nb.key] = new_g
                 parent[nb.key] = (key, c)
                 cells[nb.key] = nb
-                heapq.heappush(heap, (new_g + h(nb), next(tie), nb.key))
+                heapq.heappush(heap, (new_g + h(nb), -new_g, next(tie), nb.key))
     return meter.fill(Plan([start_cell.key], [], math.inf, STATUS_UNREACHABLE,
                            f"no target reachable: all {expanded} cells reachable from {start_cell.key} "
                            f"within {n_max} flipped bits avoiding barriers were explored",
@@ -114,7 +119,8 @@ def shortest_path(
 @dataclass
 class CostToGo:
     """A feedback plan: for each explored cell its cost-to-go V and the next cell on an optimal
-    path to a target (``next_key[k]`` is None for target cells). Built by :func:`cost_to_go`."""
+    path to a target (``next_key[k]`` is None for target cells), and ``hops[k]``, the moves of
+    that path (among paths of equal cost, the fewest). Built by :func:`cost_to_go`."""
 
     value: dict[str, float]
     next_key: dict[str, str | None]
@@ -124,6 +130,7 @@ class CostToGo:
     cost_evaluations: int = 0
     lps: int = 0
     seconds: float = 0.0
+    hops: dict = field(default_factory=dict)
 
     def __contains__(self, key: str) -> bool:
         return key in self.value
@@ -152,14 +159,15 @@ class CostToGo:
                 "next_key": dict(self.next_key),
                 "edge_cost": {k: _encode_float(v) for k, v in self.edge_cost.items()},
                 "n_max": self.n_max, "expanded": self.expanded,
-                "cost_evaluations": self.cost_evaluations, "lps": self.lps, "seconds": self.seconds}
+                "cost_evaluations": self.cost_evaluations, "lps": self.lps, "seconds": self.seconds,
+                "hops": dict(self.hops)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "CostToGo":
         return cls({k: _decode_float(v) for k, v in d["value"].items()}, dict(d["next_key"]),
                    {k: _decode_float(v) for k, v in d["edge_cost"].items()}, int(d.get("n_max", 1)),
                    int(d.get("expanded", 0)), int(d.get("cost_evaluations", 0)), int(d.get("lps", 0)),
-                   float(d.get("seconds", 0.0)))
+                   float(d.get("seconds", 0.0)), dict(d.get("hops", {})))
 
 
 def cost_to_go(
@@ -173,6 +181,10 @@ def cost_to_go(
     within: Collection[str] | None = None,
     max_cells: int | None = None,
     candidates: str = "auto",
+    until: Any = None,
+    heuristic: Callable[[Any], float] | None = None,
+    barrier_key: Callable[[str], bool] | None = None,
+    certify: Callable[[Any, Any], bool] | None = None,
 ) -> CostToGo:
     """Dijkstra run backwards from the target cells: V(S) = min over paths S -> target (DESIGN.md).
 
@@ -183,6 +195,13 @@ def cost_to_go(
     the graph to these keys (e.g. the cells a forward search explored, ``CachedCost.keys()``);
     None grows over the lazy complex until exhausted or ``max_cells`` cells are settled. Barrier
     cells never get a value.
+
+    ``until``: a start cell; the search then stops once every cell that can lie on an optimal
+    path from it is settled (the smallest open key exceeds V(start)): backward A* with
+    ``heuristic(cell)``, a consistent lower bound on the cost from ``until`` to the cell (e.g. the
+    geometric distance to its centre). Settled values are exact; cells left open get none, and
+    every cell of every optimal path from ``until`` is settled. ``barrier_key``, ``certify``: as
+    in :func:`shortest_path`.
     """
     if cost is None:
         raise ValueError("cost_to_go needs a transition cost cost(from_cell, to_cell)")
@@ -208,18 +227,24 @@ def cost_to_go(
     value: dict[str, float] = {}
     next_key: dict[str, str | None] = {}
     edge_cost: dict[str, float] = {}
-    best = {c.key: 0.0 for c in seed_cells}
+    best = {c.key: (0.0, 0) for c in seed_cells}       # (cost, moves): fewest moves among ties
+    hops: dict[str, int] = {}
     succ: dict[str, tuple[str | None, float]] = {c.key: (None, 0.0) for c in seed_cells}
     cells = {c.key: c for c in seed_cells}
     tie = itertools.count()
-    heap = [(0.0, next(tie), c.key) for c in seed_cells]
+    h = (lambda c: 0.0) if heuristic is None else (lambda c: float(heuristic(c)))
+    goal = None if until is None else resolve_cell(complex_, until).key
+    tol = 1e-9
+    heap = [(h(c), 0.0, 0, next(tie), c.key) for c in seed_cells]
     heapq.heapify(heap)
     expanded = 0
     while heap:
-        v, _, key = heapq.heappop(heap)
+        f, v, nh, _, key = heapq.heappop(heap)
         if key in value:
             continue
-        value[key] = v
+        if goal is not None and goal in value and f > value[goal] * (1 + tol) + tol:
+            break
+        value[key], hops[key] = v, nh
         next_key[key], ec = succ[key]
         if next_key[key] is not None:
             edge_cost[key] = ec
@@ -227,18 +252,18 @@ def cost_to_go(
             break
         expanded += 1
         cell = cells[key]
-        for pred in candidate_cells(complex_, cell, n_max, mode, free, memo):
+        for pred in candidate_cells(complex_, cell, n_max, mode, free, memo, barrier_key, certify):
             if pred.key in value or is_barrier(pred) or (allowed is not None and pred.key not in allowed):
                 continue
             c = meter(pred, cell)  # the edge pred -> cell, in the forward direction
             if not math.isfinite(c):
                 continue
-            if v + c < best.get(pred.key, math.inf):
-                best[pred.key] = v + c
+            if (v + c, nh + 1) < best.get(pred.key, (math.inf, 0)):
+                best[pred.key] = (v + c, nh + 1)
                 succ[pred.key] = (key, c)
                 cells[pred.key] = pred
-                heapq.heappush(heap, (v + c, next(tie), pred.key))
-    out = CostToGo(value, next_key, edge_cost, n_max=n_max, expanded=expanded)
+                heapq.heappush(heap, (v + c + h(pred), v + c, nh + 1, next(tie), pred.key))
+    out = CostToGo(value, next_key, edge_cost, n_max=n_max, expanded=expanded, hops=hops)
     ev = getattr(meter.cost, "evaluations", None)
     out.cost_evaluations = meter.calls if meter._ev0 is None or ev is None else int(ev - meter._ev0)
     out.lps = _lps(complex_) - meter._lp0
