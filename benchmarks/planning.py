@@ -1,6 +1,7 @@
 """Planning benchmark: BCO (Alg. 1) vs the exact planner on the vehicle abstraction.
 
     python benchmarks/planning.py --json
+    python benchmarks/planning.py --layouts [--layout-seeds 3] [--joint]
 
 Setup: ``na_envs/Vehicle-v0`` with its default layout (initial (-2, 0, 0), obstacle box
 x in [-0.6, 0.6], y in [-0.9, 0.9], target box x in [1.6, 2.2], y in [-0.3, 0.3]); 1500 sampled
@@ -16,6 +17,13 @@ each with n_max = 1 and 2; the exact planner: Dijkstra and A* (same heuristic, c
 cost) with n_max = 1 (facet neighbours) and n_max = 2 over the facet walk (exact for one hidden
 layer, multi-bit moves only through free cells); ``--flips2`` adds A* over all flips (BCO's graph,
 which may cut a barrier's corner; slow). One A* run uses the joint-space distance instead.
+``--layouts``: the seeded layouts of ``na_envs.layouts`` (K in {1, 2, 4, 8, 16} boxes and the maze),
+each with its planner-independent kinematic check, planned as the agent plans (the joint cells
+meeting the input slab at u = 0, the geodesic A* heuristic, multi-bit moves certified): A*, BCO as
+printed (Alg. 1) and guided BCO, n_max = 1; ``--joint`` adds A* over every joint cell (the planner
+before the slice, 20 000 expansions). Per layout and planner: found or not, seconds, cells built,
+expansions, path cost (none for a failure), the check's answer.
+
 Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (wall;
 ``cpu_seconds``: process CPU time, steadier on a shared machine; ``complex_cell_seconds``: the part
 spent building cells and their neighbours) and the gap to the exact optimum of the same n_max and cost.
@@ -104,6 +112,58 @@ def run(name, fn, make_complex, task, n_max, joint=False, **kw):
             "reason": plan.reason}
 
 
+def layout_runs(net, layout_seeds: int = 1, joint: bool = False, slab: float = 1e-3) -> list[dict]:
+    """The ``--layouts`` rows (module doc)."""
+    import gymnasium
+
+    from agents.abstraction.planning.bco import guided_bco_plan
+    from agents.abstraction.planning.geodesic import GeodesicHeuristic, plane_boxes
+    from na_envs.layouts import LAYOUT_BOXES, env_kwargs, maze_layout, vehicle_layout
+
+    rows = []
+    cases = [(k, s) for k in LAYOUT_BOXES for s in range(layout_seeds)] + \
+            [("maze", s) for s in range(layout_seeds)]
+    for k, seed in cases:
+        layout = maze_layout(seed) if k == "maze" else vehicle_layout(k, seed)
+        task = gymnasium.make("na_envs/Vehicle-v0", **env_kwargs(layout)).unwrapped.task
+        u0 = np.zeros(2)
+        dims = np.array([0, 1])
+        lo_t, hi_t = task.target.low[dims], task.target.high[dims]
+        check = layout["check"]
+        planners = [("astar", "input"), ("bco", "input"), ("bco_guided", "input")]
+        if joint:
+            planners.append(("astar", "joint"))
+        for name, where in planners:
+            half = slab if where == "input" else 1.0
+            cx = CellComplex(net, np.r_[task.state_low, u0 - half], np.r_[task.state_high, u0 + half],
+                             regions=[task.target, *task.obstacles])
+            labels = label_cells(cx, task, initial_input=u0)
+            geometric = GeometricCost(3, dims=dims)
+            cost = CachedCost(geometric)
+            heuristic = GeodesicHeuristic(geometric, lo_t, hi_t,
+                                          plane_boxes(task.obstacles, dims, task.state_low, task.state_high, lo_t, hi_t))
+            kw = dict(barrier_key=labels.barrier_key(), certify=labels.segment_free)
+            args = (cx, labels.initial, labels.is_target, labels.is_barrier, cost)
+            t0 = time.perf_counter()
+            if name == "astar":
+                plan = shortest_path(*args, 1, heuristic, max_expansions=20000, **kw)
+            elif name == "bco":
+                plan = bco_plan(*args, 1, max_steps=1000, candidates="facets", **kw)
+            else:
+                seed_cell = cx.cell_at(np.r_[(lo_t + hi_t) / 2, 0.0, u0])
+                plan = guided_bco_plan(*args, 1, target_cells=[seed_cell], start_heuristic=geometric, **kw)
+            rows.append({"layout": f"{k} boxes" if k != "maze" else "maze", "seed": seed,
+                         "boxes": len(task.obstacles), "planner": name, "cells": where,
+                         "found": plan.reached, "status": plan.status,
+                         "seconds": round(time.perf_counter() - t0, 3), "cells_built": len(cx.cells()),
+                         "expanded": plan.expanded,
+                         "path_cost": round(plan.total_cost, 4) if plan.reached else None,
+                         "check_feasible": check["feasible"], "check_steps": check["steps"],
+                         "check_seconds": round(check["seconds"], 2)})
+            print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
@@ -117,6 +177,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="skip the uninformed Dijkstra runs")
     ap.add_argument("--build-barriers", action="store_true",
                     help="build barrier cells too (no barrier_key): the planners before that saving")
+    ap.add_argument("--layouts", action="store_true",
+                    help="plan on the seeded layouts of na_envs.layouts (module doc)")
+    ap.add_argument("--layout-seeds", type=int, default=1, help="layouts per K (with --layouts)")
+    ap.add_argument("--joint", action="store_true", help="with --layouts: also A* over all joint cells")
     args = ap.parse_args(argv)
 
     import gymnasium
@@ -136,6 +200,12 @@ def main(argv=None) -> int:
     truth = np.array([vehicle_step(z[:3], z[3:]) for z in Zt])
     err = np.abs(net.forward(Zt) - truth).max(0)
 
+    if args.layouts:
+        rows = layout_runs(net, args.layout_seeds, args.joint)
+        if args.json:
+            print(json.dumps({"benchmark": "planning/layouts", "train_seconds": round(train_s, 2),
+                              "runs": rows}, indent=1))
+        return 0
     lower = np.r_[task.state_low, task.action_low]
     upper = np.r_[task.state_high, task.action_high]
     regions = [task.target, *task.obstacles]
