@@ -170,9 +170,12 @@ class AbstractionAgent:
         t = time.perf_counter()
         self.plan = self.bco = self.guided = None
         if cfg.planning.planner != "none":
-            self.plan = self._plan(self.labels.initial)
-            self.bco = self._plan(self.labels.initial, "bco")
-            self.guided = self._plan(self.labels.initial, "bco_guided")
+            chosen, every = cfg.planning.planner, cfg.planning.compare
+            self.plan = self._plan(self.labels.initial)     # also the route's re-planner
+            if every or chosen == "bco":
+                self.bco = self._plan(self.labels.initial, "bco")
+            if every or chosen == "bco_guided":
+                self.guided = self._plan(self.labels.initial, "bco_guided")
         timing["plan_s"] = time.perf_counter() - t
         active = self.active_plan
         if active is not None and not active.reached:

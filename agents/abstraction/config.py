@@ -55,17 +55,17 @@ class PlanningConfig:
     planner: str = "exact"              # the plan the controller follows: "exact" (A*) |
                                         # "bco_guided" (Alg. 1's greedy step on d + V, V the exact
                                         # cost-to-go) | "bco" (Alg. 1 as printed) | "none" (no cell
-                                        # path: for tracking "target"/"trajectory", which use none);
-                                        # with a plan, all three are made and reported
+                                        # path: for tracking "target"/"trajectory", which use none)
     n_max: int = 1
     edge_cost: str = "geometric"        # "geometric" | "qp" (transition-QP optimal value)
     max_expansions: int = 20000
     bco_max_steps: int = 1000           # step budget of Alg. 1 as printed
-    slice: str = "input"                # "input": plan over the joint cells that meet the input
+    compare: bool = False               # also make (and report) the other two planners' plans
+    slice: str = "joint"                # "input": plan over the joint cells that meet the input
                                         # slab u_ref +- slice_width x range / 2 (their state
                                         # footprints at the holding input) | "joint": all cells
     slice_width: float = 1e-3           # the slab's width, a fraction of the input range
-    heuristic: str = "geodesic"         # A* heuristic of the geometric cost: "geodesic" (obstacle-
+    heuristic: str = "box"              # A* heuristic of the geometric cost: "geodesic" (obstacle-
                                         # aware cost-to-go in the position plane) | "box" (distance
                                         # to the target box)
     candidates: str = "auto"            # moves of every planner: "auto" (facets for n_max = 1,
