@@ -261,9 +261,6 @@ def _variant(seeds_out, label):
     return out
 
 
-# --------------------------------------------------------------------------- aggregation
-
-
 # --------------------------------------------------------------------------- units
 def _rl_budget(preset_name):
     """The RL budget preset of an evaluate.py preset (the paper gives none for the baselines)."""
