@@ -99,6 +99,11 @@ def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: in
     return u_new, residual
 
 
+BEST_EFFORT_MARGINS = (1.0, 0.5, 0.25, 0.0)
+"""Fractions of W kept as the best-effort QP's one-step margin on the domain and the guards, tried
+in turn: the largest the model can meet (a poor model near a wall may meet none but a smaller one)."""
+
+
 class AbstractionAgent:
     """Neural-abstraction agent with the SB3 interface (``learn``/``predict``/``save``/``load``)."""
 
@@ -367,15 +372,19 @@ class AbstractionAgent:
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
                            solver=ctl.qp_solver)
-        # best effort: the domain and obstacle guards kept with the one-step margin W, then as
-        # they are (no margin); cell rows dropped (HybridController, "Fallback")
+        # best effort: the domain and obstacle guards kept with the largest one-step margin
+        # (W, W/2, W/4, none) that the model can meet; cell rows dropped (HybridController,
+        # "Fallback")
         best_effort = [TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
                                x_high=task.state_high, u_low=task.action_low,
                                u_high=task.action_high, w_bound=w, gain=gain,
                                P=ctl.terminal_factor * self.Q, tighten_inputs=False, tube="one_step",
                                guards=self.safety.guard_fn, solver=ctl.qp_solver)
-                       for w in (self.epsilon, np.zeros(n))] if ctl.best_effort else None
-        self._controller = HybridController(self.mpc, reinit=ctl.reinit, best_effort=best_effort)
+                       for w in (f * self.epsilon for f in BEST_EFFORT_MARGINS)] \
+            if ctl.best_effort else None
+        self._controller = HybridController(
+            self.mpc, reinit=ctl.reinit, best_effort=best_effort,
+            predict=lambda x, u: self.network.forward(np.concatenate([x, u])))
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
         ratio = cfg.planning.position_weight_ratio

@@ -17,7 +17,9 @@ Scheme (tube-MPC with a propagated nominal):
   same weights, tried in turn, e.g. with the one-step margin W on the domain and the guards, then
   without): a QP over the rolled-out cells with the domain, the input box and the obstacle guards
   hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon, then one
-  step), status BEST_EFFORT; if none has a solution, a stabilising gain toward the
+  step; the first solution whose rollout keeps its cells and, with ``predict``, whose one-step
+  prediction by the model keeps the margin W from the domain walls; where none does, the input of
+  those and of a grid of the input box that keeps the most), status BEST_EFFORT; if none has a solution, a stabilising gain toward the
   reference, u = u_ref - K (x - x_ref) with the gain of the cell holding (x, u_ref), clipped to the
   input box (FALLBACK_GAIN). Without ``best_effort`` (or where no cell holds the state), u_ref or
   the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
@@ -74,12 +76,13 @@ class HybridController:
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
     MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
     best_effort: TubeMPCs (the same weights and boxes; a one-step tube or none) for the best-effort
-    mode, tried in turn, or None (module docstring).
+    mode, tried in turn, or None (module docstring). predict: the model x+ = f(x, u) (the
+    network), with which the best-effort input is checked one step ahead against the domain.
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
-                 best_effort: TubeMPC | list | None = None):
+                 best_effort: TubeMPC | list | None = None, predict: Callable | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         self.mpc = mpc
@@ -102,6 +105,7 @@ class HybridController:
         self.max_generators = max_generators or 8 * n
         self.tube_tol = tube_tol
         self.best_effort = [best_effort] if isinstance(best_effort, TubeMPC) else best_effort
+        self.predict = predict
         self._goal: dict = {}
         self._AK: dict = {}                   # mode key -> A - B K_e
         self._W = np.diag(mpc.eps)            # generators of W
@@ -189,18 +193,54 @@ class HybridController:
         the gain and the hold)."""
         g = self._goal
         if self.best_effort and g.get("locate") is not None:
+            sols = []
             for mpc in self.best_effort:
                 for N in dict.fromkeys((mpc.N, 1)):
                     sol = mpc.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"], g["u_ref"],
                                             horizon=N)
                     if sol.status == Status.BEST_EFFORT:
-                        return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]
+                        sols.append(sol)
+            if sols:
+                return (Status.BEST_EFFORT, *self._safest(x, sols))
             md = g["locate"](np.concatenate([x, g["u_ref"]]))
             if md is not None:
                 u = g["u_ref"] - self._gain(md) @ (x - g["x_ref"])
                 return Status.FALLBACK_GAIN, np.clip(u, self.u_low, self.u_high), None
         u_bar = g["u_ref"] if self.last_u is None else self.last_u
         return Status.FALLBACK_HOLD, np.clip(u_bar, self.u_low, self.u_high), None
+
+    def _safest(self, x, sols):
+        """(u_bar, mode) of the best-effort solutions ``sols`` (in order of preference): the first
+        consistent one (its rollout keeps its cells), else the first; with ``predict`` (the model
+        itself, x+ = NN(x, u)), the first whose one-step prediction keeps the margin W from the
+        domain walls, else, among those inputs and a grid of the input box (3 levels per input,
+        m <= 3), the input whose prediction stays farthest inside the domain, in units of W."""
+        ordered = [s for s in sols if s.info.get("consistent")] + \
+            [s for s in sols if not s.info.get("consistent")]
+        if self.predict is None:
+            return ordered[0].u_bar[0], ordered[0].modes[0]
+        margins = [self._domain_margin(x, s.u_bar[0]) for s in ordered]
+        for s, mgn in zip(ordered, margins):
+            if mgn >= 1.0:
+                return s.u_bar[0], s.modes[0]
+        m = self.u_low.size
+        grid = np.array(np.meshgrid(*[np.linspace(lo, hi, 3) for lo, hi in
+                                      zip(self.u_low, self.u_high)], indexing="ij")).reshape(m, -1).T \
+            if m <= 3 else np.zeros((0, m))
+        grid_margins = [self._domain_margin(x, u) for u in grid]
+        k = int(np.argmax(margins + grid_margins))
+        if k < len(ordered):
+            return ordered[k].u_bar[0], ordered[k].modes[0]
+        return grid[k - len(ordered)], None
+
+    def _domain_margin(self, x, u) -> float:
+        """How far NN(x, u) lies inside the domain box, in units of W: min over the finite walls
+        of the distance divided by eps (raw distance where eps is 0); < 1 when W could cross."""
+        xn = np.asarray(self.predict(x, u), float)
+        scale = np.where(self.mpc.eps > 0, self.mpc.eps, 1.0)
+        d = np.concatenate([(self.mpc.x_high - xn) / scale, (xn - self.mpc.x_low) / scale])
+        d = d[np.isfinite(d)]
+        return float(d.min()) if d.size else np.inf
 
     # ------------------------------------------------------------ step
     def step(self, x):
