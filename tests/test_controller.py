@@ -222,3 +222,23 @@ def test_gain_fallback_where_no_best_effort_qp_exists():
     K = mpc.gain(mode)
     assert info.status == Status.FALLBACK_GAIN
     assert np.allclose(u, np.clip(-K @ x, -1.0, 1.0)) and abs(u[0]) <= 1.0
+
+
+def test_best_effort_prefers_an_input_the_model_keeps_inside_the_domain():
+    """With the model at hand, a relaxed solution whose one-step prediction would come within W
+    of a wall gives way to one (or to an input of the box grid) that keeps the margin."""
+    from types import SimpleNamespace
+
+    A, B, c = double_integrator()
+    mode, mpc, relaxed, locate = _best_effort_setup(np.array([0.02, 0.02]))
+    ctrl = HybridController(mpc, best_effort=relaxed, predict=lambda x, u: A @ x + B @ u + c)
+    x = np.array([0.5, 0.79])                       # the velocity at its wall, 0.8
+    towards = SimpleNamespace(u_bar=np.array([[1.0]]), modes=[mode], info={"consistent": True})
+    away = SimpleNamespace(u_bar=np.array([[-1.0]]), modes=[mode], info={"consistent": False})
+    assert ctrl._domain_margin(x, np.array([1.0])) < 1 <= ctrl._domain_margin(x, np.array([-1.0]))
+    u, md = ctrl._safest(x, [towards, away])
+    assert u[0] == -1.0 and md is mode
+    u, md = ctrl._safest(x, [towards])              # none keeps it: the box grid's best input
+    assert u[0] == -1.0 and md is None
+    no_model = HybridController(mpc, best_effort=relaxed)
+    assert no_model._safest(x, [towards, away])[0][0] == 1.0      # consistent first, unchecked
