@@ -198,8 +198,12 @@ class HybridController:
                 for N in dict.fromkeys((mpc.N, 1)):
                     sol = mpc.solve_relaxed(x, g["locate"], g["allowed"], g["x_ref"], g["u_ref"],
                                             horizon=N)
-                    if sol.status == Status.BEST_EFFORT:
-                        sols.append(sol)
+                    if sol.status != Status.BEST_EFFORT:
+                        continue
+                    if sol.info.get("consistent") and (
+                            self.predict is None or self._domain_margin(x, sol.u_bar[0]) >= 1.0):
+                        return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]   # _safest's 1st
+                    sols.append(sol)
             if sols:
                 return (Status.BEST_EFFORT, *self._safest(x, sols))
             md = g["locate"](np.concatenate([x, g["u_ref"]]))
