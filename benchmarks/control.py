@@ -3,7 +3,7 @@
 ``controller``: the one-cell transition (3 states, 2 inputs) at horizons 10, 20, 40 (DAQP) and 20
 (OSQP); ``sequence``: the mode-sequence iteration over four cells (horizon 20).
 
-``--solvers [a,b,...]`` (issue 19) compares the QP solvers (``qp.installed_solvers()``, default
+``--solvers [a,b,...]`` compares the QP solvers (``qp.installed_solvers()``, default
 all) side by side instead: on the transition benchmark at horizons 10/20/40, the closed-loop step
 latency with each solver, and every QP of DAQP's closed loop replayed with each solver (per-QP
 latency, max |du| of the inputs against DAQP's, relative to the input range, and the QPs whose

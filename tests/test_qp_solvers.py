@@ -1,4 +1,4 @@
-"""QP solver choice (issue 19): every installed solver through ``agents.abstraction.control.qp`` gives
+"""QP solver choice: every installed solver through ``agents.abstraction.control.qp`` gives
 DAQP's solution on a transition QP, reports an infeasible QP as infeasible, and an unknown name
 raises naming the installed solvers; the lifted (sparse) form of ``benchmarks/control.py
 --solvers`` has the condensed form's solution."""

@@ -233,13 +233,15 @@ class AbstractionAgent:
         authority of the initial and goal cells against eps, the tightened input box over the
         horizon, and whether the first step is certified (for ``tracking="trajectory"``: the
         optimised trajectory's status)."""
-        from ..evaluation import initial_states
-
         task = self.task
+        x0 = np.asarray(task.initial_state, float)
+        box, rng = getattr(task, "initial_box", None), np.random.default_rng(self.seed)
+        points = [x0] + ([rng.uniform(box.low, box.high) for _ in range(starts - 1)]
+                         if box is not None else [])
         if self.config.control.tracking == "trajectory":
             first = [self.trajectory.status if self.trajectory is not None else "none"]
         else:
-            first = [self._first_step_status(x0) for x0 in initial_states(self.env, starts, self.seed)]
+            first = [self._first_step_status(x) for x in points]
         z0 = np.concatenate([np.asarray(task.initial_state, float), self.u_ref])
         cells = [c for c in (self.complex.locate(z0),
                              self.complex.locate(np.concatenate([self.x_goal, self.u_ref])))

@@ -10,7 +10,7 @@ small condensed QPs of tube-MPC; the default, called directly) and every solver 
 finds installed -- OSQP, ProxQP, Clarabel, PIQP, HiGHS here -- through ``qpsolvers.solve_problem``
 (:func:`_solve_qpsolvers`: tight tolerances, the solver's own status mapped to the statuses below,
 infeasibility decided as its docstring says).  ``benchmarks/control.py --solvers`` measures them
-side by side (issue 19).
+side by side.
 
 :class:`DenseQP` holds a QP whose H and A are fixed while f, b, lb, ub change (the condensed
 tube-MPC QP of one mode sequence, re-solved every control step): with DAQP it keeps one solver
