@@ -1,5 +1,9 @@
 """The neural-abstraction agent: learn a ReLU model, build cells, plan, drive cell to cell.
 
+(Over 500 lines: it wires every stage -- data, model, error bound, cells, labels, plans, gains,
+controller, trajectory, the pre-flight diagnosis -- and keeps the online step and save/load; the
+stages themselves live in model/, cells/, planning/ and control/.)
+
 Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
 
 1. **data** -- transitions (x, u, x+) from the env: uniform samples through ``reset(options)``
