@@ -111,7 +111,8 @@ class _Meter:
             raise ValueError(f"transition cost {a.key} -> {b.key} must be >= 0 or inf, got {value}")
         return value
 
-    def fill(self, plan: Plan) -> Plan:
+    def fill(self, plan):
+        """Write the call's cost evaluations, LPs and seconds into ``plan`` (a Plan or CostToGo)."""
         ev = getattr(self.cost, "evaluations", None)
         plan.cost_evaluations = self.calls if self._ev0 is None or ev is None else int(ev - self._ev0)
         plan.lps = _lps(self.complex) - self._lp0

@@ -5,14 +5,21 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Collection, Iterable
 
 
-from .moves import _lps, as_predicate, candidate_cells, resolve_cell
+from .moves import as_predicate, candidate_cells, resolve_cell
 from .plan import (STATUS_BUDGET, STATUS_REACHED, STATUS_UNREACHABLE, Plan, _check_start, _decode_float,
                    _encode_float, _Meter)
+
+
+def _search(complex_, cost, targets, barrier, candidates, n_max):
+    """What both searches start from: the candidate mode, the cost meter, the target and barrier
+    predicates, "free" (multi-bit moves only via free cells) and the neighbour memo."""
+    is_barrier = as_predicate(barrier, "barrier")
+    return (_default_mode(candidates, n_max), _Meter(complex_, cost), as_predicate(targets, "targets"),
+            is_barrier, lambda c: not is_barrier(c), {})
 
 
 def _default_mode(candidates: str, n_max: int) -> str:
@@ -53,12 +60,8 @@ def shortest_path(
         raise ValueError("shortest_path needs a transition cost cost(from_cell, to_cell)")
     if max_expansions is not None and max_expansions < 1:
         raise ValueError(f"max_expansions must be >= 1 or None, got {max_expansions!r}")
-    mode = _default_mode(candidates, n_max)
-    meter = _Meter(complex_, cost)
-    is_target = as_predicate(targets, "targets")
-    is_barrier = as_predicate(barrier, "barrier")
-    free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
-    memo: dict = {}
+    mode, meter, is_target, is_barrier, free, memo = _search(complex_, cost, targets, barrier,
+                                                             candidates, n_max)
     start_cell = resolve_cell(complex_, start)
     _check_start(start_cell, is_barrier)
     h = (lambda c: 0.0) if heuristic is None else (lambda c: float(heuristic(c)))
@@ -205,12 +208,8 @@ def cost_to_go(
     """
     if cost is None:
         raise ValueError("cost_to_go needs a transition cost cost(from_cell, to_cell)")
-    mode = _default_mode(candidates, n_max)
-    meter = _Meter(complex_, cost)
-    is_target = as_predicate(targets, "targets")
-    is_barrier = as_predicate(barrier, "barrier")
-    free = lambda c: not is_barrier(c)  # noqa: E731  (multi-bit moves only via free cells)
-    memo: dict = {}
+    mode, meter, is_target, is_barrier, free, memo = _search(complex_, cost, targets, barrier,
+                                                             candidates, n_max)
     allowed = None if within is None else set(within)
     if seeds is None:
         if allowed is None:
@@ -263,9 +262,4 @@ def cost_to_go(
                 succ[pred.key] = (key, c)
                 cells[pred.key] = pred
                 heapq.heappush(heap, (v + c + h(pred), v + c, nh + 1, next(tie), pred.key))
-    out = CostToGo(value, next_key, edge_cost, n_max=n_max, expanded=expanded, hops=hops)
-    ev = getattr(meter.cost, "evaluations", None)
-    out.cost_evaluations = meter.calls if meter._ev0 is None or ev is None else int(ev - meter._ev0)
-    out.lps = _lps(complex_) - meter._lp0
-    out.seconds = time.perf_counter() - meter._t0
-    return out
+    return meter.fill(CostToGo(value, next_key, edge_cost, n_max=n_max, expanded=expanded, hops=hops))
