@@ -28,7 +28,8 @@ def _step_rates(logs):
         "qp_fallback_rate": float(np.mean([s["status"].startswith("fallback") for s in steps])),
         # per-step certification (agents.abstraction.control.status): solved as posed with the
         # scheme's tube / a nominal that is not certified / best effort (part of uncertified)
-        "certified_step_rate": float(np.mean([s["status"] in CERTIFIED for s in steps])),
+        "certified_step_rate": float(np.mean([s.get("certified", s["status"] in CERTIFIED)
+                                              for s in steps])),
         "uncertified_step_rate": float(np.mean([s["status"] in UNCERTIFIED for s in steps])),
         "best_effort_rate": float(np.mean([s["status"] == "best_effort" for s in steps])),
         "reinit_rate": float(np.mean([s["reinitialised"] for s in steps])),

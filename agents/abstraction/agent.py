@@ -67,6 +67,7 @@ from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost, Tra
 from .cells.labels import label_cells
 from .control.minimax import robust_gain
 from .control.safety import SafetyPolicy
+from .model.deviation import NetworkDeviation
 from .model.error_bound import heldout_errors
 from .model.network import ReLUNetwork
 from .cells.keys import key_pattern
@@ -377,7 +378,7 @@ class AbstractionAgent:
                            w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
-                           solver=ctl.qp_solver)
+                           solver=ctl.qp_solver, deviation=self._deviation())
         # best effort: the domain and obstacle guards kept with the largest one-step margin
         # (W, W/2, W/4, none) that the model can meet; cell rows dropped (HybridController,
         # "Fallback")
@@ -411,6 +412,18 @@ class AbstractionAgent:
         else:
             raise ValueError(f"unknown edge_cost {cfg.planning.edge_cost!r}; expected 'geometric' or 'qp'")
 
+    def _deviation(self) -> NetworkDeviation | None:
+        """The network-deviation bound of the sound tube (``tighten="tube"``), one per agent."""
+        if not self.safety.needs_deviation:
+            return None
+        if self.config.control.reinit != "always":
+            raise ValueError("control.tighten='tube' re-solves from the measured state: it needs "
+                             f"control.reinit='always', got {self.config.control.reinit!r}")
+        dev = getattr(self, "_network_deviation", None)
+        if dev is None or dev.network is not self.network:
+            dev = self._network_deviation = NetworkDeviation(self.network)
+        return dev
+
     def _build_tracker(self, gain) -> TrajectoryTracker:
         """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.control.trajectory):
         horizon N_T, P_T = trajectory.terminal_factor x Q, the nominal's input box shrunk towards
@@ -427,12 +440,12 @@ class AbstractionAgent:
                       w_bound=self.epsilon, gain=gain, P=tr.terminal_factor * self.Q,
                       tighten_rows=self.safety.tighten_rows,
                       tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
-                      tube=tr.tube, solver=cfg.control.qp_solver)
+                      tube=tr.tube, solver=cfg.control.qp_solver, deviation=self._deviation())
         sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed) \
             if tr.samples else None
         return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
-                                 sampling=sampling)
+                                 sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"))
 
     def _trajectory_summary(self) -> dict | None:
         s = self.trajectory
@@ -569,7 +582,8 @@ class AbstractionAgent:
         self._log.append({
             "cell": used, "model_valid": bool(in_cell), "x_bar": info.x_bar.tolist(),
             "u_bar": info.u_bar.tolist(), "tube": info.tube_halfwidth.tolist(),
-            "status": info.status, "saturated": info.saturated, "reinitialised": info.reinitialised,
+            "status": info.status, "certified": bool(info.certified), "saturated": info.saturated,
+            "reinitialised": info.reinitialised,
             "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
             "solve_ms": 1e3 * (info.solve_time + start_s),
             "nominal": "mpc" if out is None else "trajectory", "restarted": restarted,

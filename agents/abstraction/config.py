@@ -93,7 +93,7 @@ class ControlConfig:
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
                                         # "trajectory" (agents.abstraction.control.trajectory)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
-    tighten: str = "all"                # tube tightening of cell rows: "all" | "safety"
+    tighten: str = "all"                # tube tightening: "all" | "safety" | "tube" (control.safety)
                                         # (agents.abstraction.control.safety)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in every QP
     best_effort: bool = True            # no certified step: a tube-free QP with hard domain/guard

@@ -10,7 +10,8 @@ step's cell map). The QP is
 
 where a row of step i (the cell of sigma_i, the guards, the domain, the terminal set) is tightened
 by t = h_{E_i}(c) for its direction c = h_x - K_i' h_u, the support of the error set E_i of the tube
-(``TubeMPC`` module docstring): t0 for E_0 = {0} and the map ``Mall`` turning E_0's generators
+(``TubeMPC`` module docstring; with ``mpc.deviation``, E_{i+1} = A_K,i E_i + W + D_i, D_i the box
+of the network's departure from sigma_i's affine map on sigma_i + E_i, ``model.deviation``): t0 for E_0 = {0} and the map ``Mall`` turning E_0's generators
 into the extra row, input-bound and tube-width tightenings. H, G and the maps depend only on the
 mode sequence, the terminal set and two flags, so a ``CondensedQP`` is built once per such key
 (``TubeMPC._problem``) and re-solved with new vectors every control step. ``Cz``, ``cz`` and ``dd``
@@ -61,6 +62,7 @@ class CondensedQP:
     lb0: np.ndarray                 # variable bounds for E_0 = {0}
     ub0: np.ndarray
     box0: np.ndarray                # tube half-widths per step for E_0 = {0}
+    deviation: np.ndarray           # (Nt, n) network-deviation bound added to W per step
 
 
 def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
@@ -80,6 +82,7 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
     Phi = np.zeros((Nt + 1, n, n)); Phi[0] = np.eye(n)
     Wg = [np.zeros((n, 0))]
     W = np.diag(mpc.eps)
+    dev = np.zeros((Nt, n))      # network-deviation bound per step (``mpc.deviation``)
     for i, (A, B, c) in enumerate(maps):
         if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
             raise ValueError(f"mode {i} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
@@ -90,7 +93,14 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
         d[i + 1] = A @ d[i] + c
         AK = A - B @ Ks[i]
         Phi[i + 1] = AK @ Phi[i]
-        Wg.append(W if mpc.tube == "one_step" else np.hstack([AK @ Wg[i], W]))
+        if mpc.tube == "one_step":
+            Wg.append(W)
+            continue
+        Wi = W
+        if mpc.deviation is not None:   # the network's departure from sigma_i's map on sigma_i + E_i
+            dev[i] = mpc.deviation.bound(modes[i], np.vstack([Wg[i], -Ks[i] @ Wg[i]]))
+            Wi = np.diag(mpc.eps + dev[i])
+        Wg.append(np.hstack([AK @ Wg[i], Wi]))
     # cost
     # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
     Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
@@ -257,4 +267,5 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
         fixed=Zfix is not None, S2=S.reshape(-1, n), T2=T.reshape(-1, nv), d2=d.ravel(),
         Fxr=np.hstack([Fx, Fr]), Fu=Fu, fc=fc, Cz=Cz, cz=cz, dd=cdd, G=Gm, g=gm, Gx=Gx, Hx_rows=Hx_all, Hu_rows=Hu_all, t0=t0,
         g_t0=gm - t0, rstep=rstep, is_cell=kind == 0, is_term=is_term, nrows=Gm.shape[0],
-        row_order=order, row_starts=starts, Mall=Mall, lb0=lb, ub0=ub, box0=box0)
+        row_order=order, row_starts=starts, Mall=Mall, lb0=lb, ub0=ub, box0=box0,
+        deviation=dev)

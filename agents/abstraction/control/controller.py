@@ -25,6 +25,11 @@ Scheme (tube-MPC with a propagated nominal):
   the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
   re-initialised at the next step.  Never raises.
 * Saturation: u is clipped to [u_low, u_high]; ``saturations`` counts the steps where it happened.
+* Certified steps (``StepInfo.certified``): the QP was solved as posed (OPTIMAL); with the MPC's
+  network-deviation bound (``TubeMPC(deviation=...)``, ``reinit="always"``) also a step of the
+  shifted previous plan (FALLBACK_SHIFTED) of an OPTIMAL solution while x lies in its tube: that
+  plan's stage-wise tube holds along all its steps under u = u_bar_k - K_e (x - x_bar_k)
+  (``model.deviation``), so K_e acts there and the plan stays a certified fallback.
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
 scheme), ``modes`` (an explicit sequence, truncated/extended with its last mode to the horizon),
@@ -67,6 +72,7 @@ class StepInfo:
     terminal_reached: bool = False
     qp_iterations: int = 0
     solution: MPCSolution | None = field(default=None, repr=False)
+    certified: bool = False         # the step's input is covered by a certified tube (below)
 
 
 class HybridController:
@@ -85,6 +91,9 @@ class HybridController:
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
+        if mpc.deviation is not None and reinit != "always":
+            raise ValueError("a tube with the network-deviation bound starts from E_0 = {0}: it "
+                             f"needs reinit='always', got {reinit!r}")
         self.mpc = mpc
         n, m = mpc.n, mpc.m
         # the shift argument of ``TubeMPC.solve_transition(min_exact=...)`` needs the error set
@@ -269,8 +278,10 @@ class HybridController:
         if reinit:
             self.reinits += 1
         qp_it = sol.qp_iterations
+        certified = False
         if sol.ok:
             status = sol.status
+            certified = status == Status.OPTIMAL
             self.plan, self._plan_step = sol, 0
             u_bar, x_next, md = sol.u_bar[0], sol.x_bar[1], sol.modes[0]
             box = sol.tube_halfwidth[0]
@@ -294,6 +305,10 @@ class HybridController:
                 self.x_bar, self.E = p.x_bar[k].copy(), E_saved
                 if x_bar_saved is None or not np.allclose(x_bar_saved, p.x_bar[k]):
                     self.E = np.zeros((self.mpc.n, 0))
+                # with the deviation bound the plan's stage-wise tube holds along the whole plan
+                # (model.deviation): u = u_bar_k - K (x - x_bar_k) keeps x in x_bar_k + E_k
+                certified = self.mpc.deviation is not None and p.status == Status.OPTIMAL and \
+                    bool(np.all(np.abs(x - p.x_bar[k]) <= box + self.tube_tol))
             else:
                 status, u_bar, md = self._without_solution(x)
                 x_next, box = None, self._error_box()
@@ -304,17 +319,23 @@ class HybridController:
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
                         np.array(u_bar, float), np.array(box, float), saturated, reinit,
                         time.perf_counter() - t0, sol.horizon if sol.ok else 0,
-                        bool(sol.ok and sol.terminal_reached and sol.horizon <= 1), qp_it, sol)
+                        bool(sol.ok and sol.terminal_reached and sol.horizon <= 1), qp_it, sol,
+                        certified)
         # propagate the nominal and its error set
         if x_next is None:
             self.x_bar = None
         else:
             key = mode_key(md)
-            AK = self._AK.get(key)
-            if AK is None:   # closed loop of the mode (its map and gain are fixed, as the MPC's
-                A, B, _ = affine_map(md)   # QP cache assumes)
-                AK = self._AK[key] = A - B @ K
-            self.E = reduce_zonotope(np.hstack([AK @ self.E, self._W]), self.max_generators)
+            plan, k = self.plan, self._plan_step
+            if self.mpc.deviation is not None and plan is not None:
+                # the plan's next cross-section (W and the deviation bound, interval hull)
+                self.E = np.diag(plan.tube_halfwidth[k + 1])
+            else:
+                AK = self._AK.get(key)
+                if AK is None:   # closed loop of the mode (its map and gain are fixed, as the
+                    A, B, _ = affine_map(md)   # MPC's QP cache assumes)
+                    AK = self._AK[key] = A - B @ K
+                self.E = reduce_zonotope(np.hstack([AK @ self.E, self._W]), self.max_generators)
             self.x_bar = np.array(x_next, float)
         self.last_u = u_sat
         self.steps += 1

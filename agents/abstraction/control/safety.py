@@ -10,7 +10,9 @@ nominal out of the obstacle, and the tube must be kept on its far side:
   domain walls (with ``tighten="safety"`` the state walls only: the input walls then bind the
   nominal's inputs only, ``tighten_inputs=False``), the cell's rows on those single obstacle faces,
   and with ``tighten="all"`` also every neuron facet (so the real pair stays in the nominal's
-  cell). Faces between free cells (target faces, obstacle faces the cell is not bounded by alone)
+  cell); ``tighten="tube"`` tightens the domain walls (state and input: ``tighten_inputs``) and
+  the obstacle faces but no neuron facet, and the tube instead carries the network's departure
+  from the nominal cell's map (``needs_deviation``, ``model.deviation``). Faces between free cells (target faces, obstacle faces the cell is not bounded by alone)
   are not tightened: the union of free cells is free, and tightening them would forbid crossing.
 * ``guards(cell)`` -- those single faces as half-spaces ``-S_b z <= s_b`` (``TubeMPC(guards=...)``),
   kept and tightened in every QP, also where a face is no facet of the cell (a neuron facet lies
@@ -18,7 +20,8 @@ nominal out of the obstacle, and the tube must be kept on its far side:
 
 What it does not cover: a cell outside an obstacle by two or more faces (near a box corner) gets no
 guard, so a nominal's tube may clip that corner; and under ``tighten="safety"`` the neuron facets
-are not tightened, so only the next step of a nominal re-solved every step is certified.
+are not tightened, so only the next step of a nominal re-solved every step is certified (under
+``tighten="tube"`` the deviation bound covers the later steps).
 """
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-TIGHTEN_MODES = ("all", "safety")
+TIGHTEN_MODES = ("all", "safety", "tube")
 
 
 class SafetyPolicy:
@@ -42,7 +45,7 @@ class SafetyPolicy:
     def __init__(self, n_state: int, n_neurons: int, obstacle_bits: Sequence, flip_set: Callable,
                  faces: tuple, tighten: str = "all", guard: bool = True):
         if tighten not in TIGHTEN_MODES:
-            raise ValueError(f"unknown tighten {tighten!r}; expected 'all' or 'safety'")
+            raise ValueError(f"unknown tighten {tighten!r}; expected one of {TIGHTEN_MODES}")
         self.n_state, self.n_neurons = int(n_state), int(n_neurons)
         self.obstacle_bits = [np.asarray(g, int) for g in obstacle_bits]
         self.flip_set = flip_set
@@ -93,8 +96,14 @@ class SafetyPolicy:
 
     @property
     def tighten_inputs(self) -> bool:
-        """Whether the input box is tightened by K E_i (``tighten="all"``)."""
-        return self.tighten == "all"
+        """Whether the input box is tightened by K E_i (``tighten="all"`` or ``"tube"``)."""
+        return self.tighten in ("all", "tube")
+
+    @property
+    def needs_deviation(self) -> bool:
+        """Whether the tube must carry the network-deviation bound (``tighten="tube"``: the neuron
+        facets are not tightened, so the real pair may leave the nominal's cell)."""
+        return self.tighten == "tube"
 
     @property
     def guard_fn(self) -> Callable | None:

@@ -203,11 +203,15 @@ class TrajectoryTracker:
     for ``TubeMPC.solve_sequence``.  min_horizon: re-optimise only while at least this many steps
     are left (else hand over).  tube_tol: slack of the tube-exit test.  sampling: None, or
     ``sampled_starts``' samples/pieces/keep and a ``seed`` (the generator is re-seeded at every
-    ``start``, so an episode is reproducible)."""
+    ``start``, so an episode is reproducible).  sound_tube: whether the MPC's stage-wise tube
+    holds along the trajectory (every neuron facet tightened, or the network-deviation bound in
+    W): a step k > 0 of an OPTIMAL trajectory is then certified while x is in its tube
+    (``StepInfo.certified``); otherwise only a step just re-optimised from x (k = 0) is."""
 
     def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
                  terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
-                 tube_tol: float = 1e-9, sampling: dict | None = None):
+                 tube_tol: float = 1e-9, sampling: dict | None = None, sound_tube: bool = False):
+        self.sound_tube = bool(sound_tube) and mpc.tube == "stagewise"
         self.mpc, self.locate, self.allowed = mpc, locate, allowed
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
         self.u_low, self.u_high = np.asarray(u_low, float), np.asarray(u_high, float)
@@ -272,8 +276,9 @@ class TrajectoryTracker:
         md = s.modes[k]
         K = self.mpc.gain(md)
         u_sat, saturated = feedback_input(s.u_bar[k], K, x, s.x_bar[k], self.u_low, self.u_high)
+        certified = s.status == Status.OPTIMAL and (k == 0 or (self.sound_tube and in_tube))
         info = StepInfo(s.status, mode_key(md), s.x_bar[k].copy(), s.u_bar[k].copy(),
                         s.tube_halfwidth[k].copy(), saturated, reoptimised,
-                        time.perf_counter() - t0, s.horizon - k, False, 0, None)
+                        time.perf_counter() - t0, s.horizon - k, False, 0, None, certified)
         self.t += 1
         return u_sat, info

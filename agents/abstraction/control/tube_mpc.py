@@ -168,7 +168,7 @@ class TubeMPC:
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
                  max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
-                 guards: Callable | None = None):
+                 guards: Callable | None = None, deviation=None):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -201,6 +201,11 @@ class TubeMPC:
         if tube not in ("stagewise", "fixed", "auto", "one_step"):
             raise ValueError(f"tube must be 'stagewise', 'fixed', 'auto' or 'one_step', got {tube!r}")
         self.tube, self.solver = tube, check_solver(solver)
+        # deviation.bound(mode, J): the network's departure from the mode's affine map on the mode
+        # + the joint tube (``model.deviation.NetworkDeviation``), added to W stage by stage
+        if deviation is not None and tube not in ("stagewise", "one_step"):
+            raise ValueError(f"a network-deviation bound needs tube='stagewise', got tube={tube!r}")
+        self.deviation = deviation
         self.soft_weight = float(soft_weight)
         self.terminal_tol = float(terminal_tol)
         self._cache: dict = {}
@@ -326,8 +331,11 @@ class TubeMPC:
 
     def _error_gens(self, error_set):
         """Generators (n x q, q >= 1) of E_0, or None for E_0 = {0}."""
-        if error_set is None or not np.size(error_set):
+        if error_set is None or not np.size(error_set) or not np.any(error_set):
             return None
+        if self.deviation is not None:
+            raise ValueError("the network-deviation tube starts from E_0 = {0}: re-solve from the "
+                             "measured state (HybridController(reinit='always'))")
         return np.asarray(error_set, float).reshape(self.n, -1)
 
     def solve(self, x0, modes: Sequence, terminal: Terminal | None = None, x_ref=None, u_ref=None,
