@@ -11,14 +11,16 @@
 so both ``gymnasium.make("na_envs/Vehicle-v0")`` (after ``import na_envs``) and
 ``gymnasium.make("na_envs:na_envs/Vehicle-v0")`` work; kwargs (and ``max_episode_steps``) go
 through ``gymnasium.make``. Each unwrapped env has a ``task`` (:class:`na_envs.task.Task`).
-The envs never import the agents. mujoco, highway-env and dm_control are imported only when
+``na_envs.wrap(env, task, get_state=None, set_state=None)`` puts any Gymnasium env with a Box
+action space behind the same conventions (:mod:`na_envs.wrap`). The envs never import the agents. mujoco, highway-env and dm_control are imported only when
 the env that needs them is made.
 """
 from gymnasium.envs.registration import register, registry
 
 from .task import Box, Polytope, Task
+from .wrap import DMControlEnv, TaskWrapper, wrap
 
-__all__ = ["Box", "Polytope", "Task", "ENV_IDS"]
+__all__ = ["Box", "Polytope", "Task", "ENV_IDS", "wrap", "TaskWrapper", "DMControlEnv"]
 
 ENV_IDS = {
     "na_envs/Vehicle-v0": ("na_envs.vehicle:VehicleEnv", 400),

@@ -21,6 +21,10 @@
 * The observation space is unbounded: the physical state can leave the task domain (that is a
   violation); the domain itself is ``task.state_low`` / ``task.state_high``.
 * All randomness comes from ``self.np_random``.
+
+The checks are functions of the task (:func:`check_task`, :func:`check_state`,
+:func:`check_action`, :func:`classify`, :func:`step_info`), so that :func:`na_envs.wrap` applies
+the same ones to a foreign Gymnasium env.
 """
 from __future__ import annotations
 
@@ -70,6 +74,82 @@ def build_task(name: str, *, state_low, state_high, action_low, action_high, dt:
         disturbance_bound=disturbance_bound)
 
 
+def check_task(task: Task) -> None:
+    """ValueError (naming the bad value) unless the task can be controlled as a benchmark: finite
+    domain and input boxes with low < high, a target that meets the domain, an initial state (and
+    initial box) inside the domain."""
+    for name in ("state_low", "state_high", "action_low", "action_high"):
+        value = getattr(task, name)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"task {task.name!r}: {name} must be finite, got {value}")
+    for kind in ("state", "action"):
+        low, high = getattr(task, f"{kind}_low"), getattr(task, f"{kind}_high")
+        if np.any(low >= high):
+            raise ValueError(f"task {task.name!r}: {kind}_low {low} must be below {kind}_high {high}")
+    if isinstance(task.target, Box):
+        if np.any(np.maximum(task.target.low, task.state_low) > np.minimum(task.target.high, task.state_high)):
+            raise ValueError(f"task {task.name!r}: target [{task.target.low}, {task.target.high}] lies "
+                             f"outside the domain [{task.state_low}, {task.state_high}]")
+    else:
+        try:
+            region_centre_and_weights(task.target, task.state_low, task.state_high)
+        except ValueError as err:
+            raise ValueError(f"task {task.name!r}: target polytope lies outside the domain ({err})") from None
+    box = task.initial_box
+    if box is not None and not (task.state_box.contains(box.low) and task.state_box.contains(box.high)):
+        raise ValueError(f"task {task.name!r}: initial_box [{box.low}, {box.high}] is not inside the "
+                         f"domain [{task.state_low}, {task.state_high}]")
+    check_state(task, task.initial_state, f"task {task.name!r} initial_state")
+
+
+def check_state(task: Task, x, name: str = "state") -> np.ndarray:
+    """Validated copy of a state of ``task``: shape (n,), finite, inside the domain box."""
+    x = check_vector(x, task.n_state, name)
+    if not task.state_box.contains(x):
+        bad = np.flatnonzero((x < task.state_low) | (x > task.state_high))
+        names = [task.state_names[i] if task.state_names else str(i) for i in bad]
+        raise ValueError(
+            f"{name} {x} is outside the domain [{task.state_low}, {task.state_high}] "
+            f"in {', '.join(names)}")
+    return x
+
+
+def check_action(task: Task, action) -> tuple[np.ndarray, bool]:
+    """(the action clipped to the input box, whether it was clipped); ValueError for an action of
+    the wrong size or with NaN/inf."""
+    m = task.n_action
+    try:
+        a = np.array(action, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"action must be numeric, got {action!r}") from err
+    if a.size != m:
+        raise ValueError(f"action must have {m} entries, got shape {a.shape}: {action!r}")
+    a = a.reshape(m)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action contains NaN/inf: {a}")
+    u = np.clip(a, task.action_low, task.action_high)
+    return u, bool(np.any(u != a))
+
+
+def classify(task: Task, x: np.ndarray) -> tuple[bool, str | None]:
+    """(is_success, violation kind) of a state: "out_of_domain" wins over "collision"."""
+    if not task.state_box.contains(x):
+        violation = "out_of_domain"
+    elif any(o.contains(x) for o in task.obstacles):
+        violation = "collision"
+    else:
+        violation = None
+    return bool(task.target.contains(x)), violation
+
+
+def step_info(task: Task, x: np.ndarray, u: np.ndarray | None, clipped: bool) -> dict[str, Any]:
+    """The ``info`` keys every env gives (module docstring) for state x after applying u."""
+    success, violation = classify(task, x)
+    return {"state": x.copy(), "is_success": success,
+            "constraint_violation": violation is not None, "violation": violation,
+            "action_clipped": clipped, "action_applied": None if u is None else u.copy()}
+
+
 class NAEnv(gym.Env):
     """Base class: validation, clipping, info, reward and termination; subclasses do physics.
 
@@ -82,12 +162,15 @@ class NAEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
     #: option keys ``reset`` understands (subclasses extend)
     reset_option_keys: tuple[str, ...] = ("state",)
+    #: ``reset(options={"state": x})`` works (the agents sample transitions through it)
+    can_set_state = True
 
     def __init__(self, task: Task, *, render_mode: str | None = None,
                  terminate_on_success: bool = True, terminate_on_violation: bool = True,
                  success_reward: float = 10.0, violation_penalty: float = 10.0):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
+        check_task(task)
         self.task = task
         self.render_mode = render_mode
         self.terminate_on_success = bool(terminate_on_success)
@@ -104,28 +187,10 @@ class NAEnv(gym.Env):
     # ----------------------------------------------------------------- validation
     def _check_state(self, x, name: str = "state") -> np.ndarray:
         """Validated copy of a state: shape (n,), finite, inside the domain box."""
-        x = check_vector(x, self.task.n_state, name)
-        if not self._domain.contains(x):
-            bad = np.flatnonzero((x < self.task.state_low) | (x > self.task.state_high))
-            names = [self.task.state_names[i] if self.task.state_names else str(i) for i in bad]
-            raise ValueError(
-                f"{name} {x} is outside the domain [{self.task.state_low}, {self.task.state_high}] "
-                f"in {', '.join(names)}")
-        return x
+        return check_state(self.task, x, name)
 
     def _check_action(self, action) -> tuple[np.ndarray, bool]:
-        m = self.task.n_action
-        try:
-            a = np.array(action, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"action must be numeric, got {action!r}") from err
-        if a.size != m:
-            raise ValueError(f"action must have {m} entries, got shape {a.shape}: {action!r}")
-        a = a.reshape(m)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN/inf: {a}")
-        u = np.clip(a, self.task.action_low, self.task.action_high)
-        return u, bool(np.any(u != a))
+        return check_action(self.task, action)
 
     # ----------------------------------------------------------------- hooks
     def _set_state(self, x: np.ndarray) -> None:  # pragma: no cover - abstract
@@ -161,20 +226,10 @@ class NAEnv(gym.Env):
     # ----------------------------------------------------------------- classification
     def classify(self, x: np.ndarray) -> tuple[bool, str | None]:
         """(is_success, violation kind) of a state."""
-        if not self._domain.contains(x):
-            violation = "out_of_domain"
-        elif any(o.contains(x) for o in self.task.obstacles):
-            violation = "collision"
-        else:
-            violation = None
-        return bool(self.task.target.contains(x)), violation
+        return classify(self.task, x)
 
     def _info(self, u: np.ndarray | None, clipped: bool) -> dict[str, Any]:
-        x = self._get_state()
-        success, violation = self.classify(x)
-        info = {"state": x.copy(), "is_success": success,
-                "constraint_violation": violation is not None, "violation": violation,
-                "action_clipped": clipped, "action_applied": None if u is None else u.copy()}
+        info = step_info(self.task, self._get_state(), u, clipped)
         info.update(self._extra_info())
         return info
 

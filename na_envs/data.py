@@ -4,6 +4,8 @@
   through ``reset(options)``; for the leg a joint state uniform in its joint sampling box, see
   :mod:`na_envs.leg`), u uniform in the action box, one ``env.step`` each (paper: 1500 vehicle,
   1000 pendulum samples).
+* :func:`explore_transitions` - n transitions along trajectories from the env's own resets under
+  random piecewise-constant inputs: for envs whose state cannot be set (``na_envs.wrap``).
 * :func:`chirp_experiment` - the identification experiment of section 6.2 on ``na_envs/Leg-v0``.
 """
 from __future__ import annotations
@@ -38,6 +40,44 @@ def sample_transitions(env, n: int, seed: int, progress: bool = False):
         U[i] = rng.uniform(task.action_low, task.action_high)
         X_next[i], *_ = base.step(U[i])
     return X, U, X_next
+
+
+def explore_transitions(env, n: int, seed: int, hold: int = 10, progress: bool = False,
+                        max_steps_factor: int = 100):
+    """(X, U, X_next) along trajectories, without setting the state: from the env's own reset
+    (seeded once with ``seed``), an input uniform in the action box is held for 1 to ``hold``
+    steps (uniform), then another, until the episode ends or the state leaves the domain; then the
+    env is reset again. Transitions that start outside the domain are dropped. ValueError when
+    ``max_steps_factor * n`` steps give fewer than n transitions (the resets lie outside the
+    domain)."""
+    n = _positive_int(n, "n")
+    hold = _positive_int(hold, "hold")
+    base = env.unwrapped
+    task = base.task
+    domain = task.state_box
+    rng = np.random.default_rng(seed)
+    x, _ = base.reset(seed=int(seed))
+    X, U, X_next = [], [], []
+    held = 0
+    with tqdm(total=n, disable=not progress, desc=f"exploring {task.name}") as bar:
+        for _ in range(max_steps_factor * n):
+            if held == 0:
+                u, held = rng.uniform(task.action_low, task.action_high), int(rng.integers(1, hold + 1))
+            x_next, _, terminated, truncated, _ = base.step(u)
+            held -= 1
+            if domain.contains(x):
+                X.append(x), U.append(u), X_next.append(x_next)
+                bar.update()
+                if len(X) == n:
+                    break
+            x = x_next
+            if terminated or truncated or not domain.contains(x):
+                x, _ = base.reset()
+                held = 0
+    if len(X) < n:
+        raise ValueError(f"exploring {task.name}: {len(X)} of {n} transitions started in the domain "
+                         f"after {max_steps_factor * n} steps; do the env's resets lie in the domain?")
+    return np.array(X), np.array(U), np.array(X_next)
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:

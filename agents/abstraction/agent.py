@@ -6,8 +6,11 @@ stages themselves live in model/, cells/, planning/ and control/.)
 
 Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
 
-1. **data** -- transitions (x, u, x+) from the env: uniform samples through ``reset(options)``
-   (``na_envs.data.sample_transitions``) or, for the leg, the paper's chirp experiment;
+1. **data** -- transitions (x, u, x+): given to ``learn(data=...)`` (arrays, an .npz file or a
+   Minari dataset, ``agents.abstraction.data``), or from the env: uniform samples through
+   ``reset(options)`` (``na_envs.data.sample_transitions``), exploration from the env's own resets
+   where the state cannot be set (``na_envs.data.explore_transitions``) or, for the leg, the
+   paper's chirp experiment; their coverage of D goes into ``report["data"]``;
 2. **model** -- ``ReLUModel`` trained on the training split, exported to a numpy ``ReLUNetwork``;
 3. **error bound** -- per state dimension, the maximum one-step error on the held-out split,
    times ``safety_factor`` (paper: 1.5), plus the task's declared disturbance bound: this is the
@@ -61,6 +64,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from .config import AgentConfig
+from .data import as_transitions, coverage
 from .control.controller import HybridController
 from .control.diagnosis import Diagnosis, diagnose
 from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost, TransitionQPCost
@@ -80,6 +84,14 @@ from .control.trajectory import TrajectoryTracker
 from .control.tube_mpc import MPCSolution, TubeMPC
 
 PLANNERS = ("exact", "bco", "bco_guided", "none")
+#: the sampling law of each data source, as the error-bound statement names it
+DATA_LAWS = {
+    "uniform": "x uniform in the domain, u uniform in the input box, one step from each x",
+    "explore": "trajectories from the env's own resets under random piecewise-constant inputs; "
+               "consecutive steps are not exchangeable, so the statement is optimistic",
+    "chirp": "the chirp experiment's trajectory; consecutive steps are not exchangeable, so the "
+             "statement is optimistic",
+}
 
 
 def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: int = 20):
@@ -141,14 +153,19 @@ class AbstractionAgent:
         self.restarts = 0               # per episode: new trajectories (trajectory.restart)
 
     # ------------------------------------------------------------------ offline
-    def learn(self, seed: int = 0, progress: bool = False) -> "AbstractionAgent":
-        """Run the offline pipeline (module docstring, steps 1-6) for ``seed``."""
+    def learn(self, seed: int = 0, progress: bool = False, data=None) -> "AbstractionAgent":
+        """Run the offline pipeline (module docstring, steps 1-6) for ``seed``; with ``data``
+        ((X, U, X_next), a dict or .npz path with those keys, or a Minari dataset) the model learns
+        from those transitions and the env is not sampled."""
         from .model.training import ReLUModel  # the only torch module: imported where it is needed
 
         cfg, task, timing = self.config, self.task, {}
         self.seed = int(seed)
         t = time.perf_counter()
-        X, U, Xn = self._collect(seed, progress)
+        if data is None:
+            X, U, Xn, source = self._collect(seed, progress)
+        else:
+            X, U, Xn, source = as_transitions(data, task.n_state, task.n_action)
         timing["data_s"] = time.perf_counter() - t
         n_val = max(1, int(round(cfg.data.validation_fraction * len(X))))
         perm = np.random.default_rng(seed).permutation(len(X))
@@ -208,27 +225,42 @@ class AbstractionAgent:
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
             "timing": timing, "plan": self._plan_summary(),
             "trajectory": self._trajectory_summary(), "seed": self.seed,
-            "error_bound": self._error_bound_statement(len(val)),
+            "error_bound": self._error_bound_statement(len(val), len(tr), source),
+            "data": {"source": source, "samples": self.samples,
+                     "coverage": coverage(X, U, np.r_[task.state_low, task.action_low],
+                                          np.r_[task.state_high, task.action_high],
+                                          bins=cfg.data.coverage_bins,
+                                          min_samples=cfg.data.coverage_min_samples,
+                                          state_names=task.state_names,
+                                          action_names=task.action_names)},
         }
         self._report_diagnosis()
         return self
 
-    def _error_bound_statement(self, n_heldout: int) -> dict:
+    def _error_bound_statement(self, n_heldout: int, n_training: int, source: str) -> dict:
         """What eps means (DESIGN.md, "eps"): per state dimension the largest error on N held-out
         transitions. For a fresh transition drawn from the same sampling law (exchangeable with
         the held-out ones), P(|error_j| <= held-out max_j) >= N/(N+1); with confidence 1 - beta the
         probability of exceeding it is at most ln(1/beta)/N. eps is that max times the safety
         factor plus the declared disturbance bound, so the statement holds for eps a fortiori; it
-        says nothing about the states the closed loop visits (evaluate.py measures that)."""
+        says nothing about the states the closed loop visits (evaluate.py measures that). The
+        sampling law is the data's (``source``): trajectory data (exploration, chirp, most given
+        data) are not exchangeable -- held-out steps sit next to training steps -- and the
+        statement is then optimistic."""
         beta = self.config.error_bound.confidence_beta
-        return {"kind": self.config.error_bound.kind, "n_heldout": int(n_heldout), "beta": beta,
+        law = DATA_LAWS.get(source, f"the transitions given to learn ({source}); if they are "
+                                    "consecutive steps of trajectories they are not exchangeable "
+                                    "and the statement is optimistic")
+        return {"kind": self.config.error_bound.kind, "n_heldout": int(n_heldout),
+                "n_training": int(n_training), "data": source, "sampling_law": law, "beta": beta,
                 "coverage_at_least": n_heldout / (n_heldout + 1),
                 "violation_probability_at_most": float(np.log(1 / beta) / n_heldout),
-                "statement": f"for a fresh transition of the sampling law, P(|error_j| <= eps_j) >= "
-                             f"N/(N+1) = {n_heldout / (n_heldout + 1):.4f} per state dimension; with "
-                             f"confidence {1 - beta:g}, P(|error_j| > eps_j) <= ln(1/beta)/N = "
-                             f"{np.log(1 / beta) / n_heldout:.3g} (N = {n_heldout} held-out "
-                             "transitions); not a statement about the closed loop's states"}
+                "statement": f"for a fresh transition of the sampling law ({law}), "
+                             f"P(|error_j| <= eps_j) >= N/(N+1) = {n_heldout / (n_heldout + 1):.4f} "
+                             f"per state dimension; with confidence {1 - beta:g}, P(|error_j| > eps_j) "
+                             f"<= ln(1/beta)/N = {np.log(1 / beta) / n_heldout:.3g} (N = {n_heldout} "
+                             f"held-out of {n_heldout + n_training} transitions, drawn at random); "
+                             "not a statement about the closed loop's states"}
 
     # ------------------------------------------------------------------ pre-flight diagnosis
     def diagnose(self, starts: int = 5) -> Diagnosis:
@@ -287,16 +319,26 @@ class AbstractionAgent:
             self._gain(self.complex.cell(key_pattern(key)))
 
     def _collect(self, seed, progress):
-        from na_envs.data import chirp_experiment, sample_transitions
+        """(X, U, X_next, source) from the env by ``data.source``; "uniform" explores instead on
+        an env whose state cannot be set (``can_set_state`` False, e.g. ``na_envs.wrap`` without
+        set_state)."""
+        from na_envs.data import chirp_experiment, explore_transitions, sample_transitions
 
         cfg = self.config
-        if cfg.data.source == "uniform":
-            return sample_transitions(self.env, cfg.data.samples, seed, progress=progress)
-        if cfg.data.source == "chirp":
+        source = cfg.data.source
+        if source == "uniform" and not getattr(self.env.unwrapped, "can_set_state", True):
+            source = "explore"
+        if source == "uniform":
+            return (*sample_transitions(self.env, cfg.data.samples, seed, progress=progress), source)
+        if source == "explore":
+            return (*explore_transitions(self.env, cfg.data.samples, seed, hold=cfg.data.explore_hold,
+                                         progress=progress), source)
+        if source == "chirp":
             duration = cfg.data.samples * self.task.dt
             d = chirp_experiment(self.env, duration_s=duration, seed=seed)
-            return d["X"][: cfg.data.samples], d["U"][: cfg.data.samples], d["X_next"][: cfg.data.samples]
-        raise ValueError(f"unknown data source {cfg.data.source!r}; expected 'uniform' or 'chirp'")
+            n = cfg.data.samples
+            return d["X"][:n], d["U"][:n], d["X_next"][:n], source
+        raise ValueError(f"unknown data source {cfg.data.source!r}; expected 'uniform', 'explore' or 'chirp'")
 
     def _build_abstraction(self):
         """Cells, labels, references, gains and the controller for the trained network."""

@@ -23,8 +23,13 @@ from dataclasses import asdict, dataclass, field, fields
 @dataclass(frozen=True)
 class DataConfig:
     samples: int = 1500
-    source: str = "uniform"             # "uniform" (na_envs.data.sample_transitions) | "chirp" (leg)
+    source: str = "uniform"             # "uniform" (na_envs.data.sample_transitions; an env whose
+                                        # state cannot be set explores instead) | "explore"
+                                        # (na_envs.data.explore_transitions) | "chirp" (leg)
     validation_fraction: float = 0.2    # held out for the error bound
+    explore_hold: int = 10              # exploration: an input is held 1..explore_hold steps
+    coverage_bins: int = 4              # coverage report: grid intervals per dimension of D
+    coverage_min_samples: int = 5       # coverage report: a grid cell with fewer is "sparse"
 
 
 @dataclass(frozen=True)
