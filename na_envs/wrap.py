@@ -105,9 +105,8 @@ FAMILIES = (("mujoco", _is_mujoco, mujoco_state, set_mujoco_state),
 
 # ----------------------------------------------------------------------------- the wrapper
 class TaskWrapper(gym.Wrapper):
-    """A foreign Gymnasium env with a task and a readable (optionally settable) state (module doc)."""
-
-    reset_option_keys = ("state",)
+    """A foreign Gymnasium env with a task and a readable (optionally settable) state (module doc).
+    ``reset`` options other than "state" go to the env."""
 
     def __init__(self, env: gym.Env, task, get_state: Callable | None = None,
                  set_state: Callable | None | bool = None, *, terminate_on_success: bool = False,
@@ -127,9 +126,7 @@ class TaskWrapper(gym.Wrapper):
         x0 = self._read_state()
         self.task = self._as_task(task, x0)
         check_task(self.task)
-        if x0.size != self.task.n_state:
-            raise ValueError(f"task {self.task.name!r} has {self.task.n_state} states (state_low "
-                             f"{self.task.state_low}) but the env's state has {x0.size}: {x0}")
+        self._check_state_size(self.task.state_low, x0)
         self._check_action_box(space)
         self.terminate_on_success = bool(terminate_on_success)
         self.terminate_on_violation = bool(terminate_on_violation)
@@ -147,6 +144,7 @@ class TaskWrapper(gym.Wrapper):
         spec = dict(task)
         if "state_low" not in spec or "state_high" not in spec or "target" not in spec:
             raise ValueError(f"task needs state_low, state_high and target, got keys {sorted(spec)}")
+        self._check_state_size(spec["state_low"], x0)
         base, space = self.env.unwrapped, self.env.action_space
         spec.setdefault("name", self.env.spec.id if self.env.spec else type(base).__name__)
         spec.setdefault("action_low", space.low)
@@ -163,6 +161,13 @@ class TaskWrapper(gym.Wrapper):
             return build_task(**spec)
         except TypeError as err:      # an unknown or missing keyword
             raise ValueError(f"task: {err}") from None
+
+    @staticmethod
+    def _check_state_size(state_low, x0: np.ndarray) -> None:
+        n = np.size(state_low)
+        if n != x0.size:
+            raise ValueError(f"the task has {n} states (state_low {state_low}) but the env's state "
+                             f"has {x0.size}: {x0}")
 
     def _check_action_box(self, space: gym.spaces.Box) -> None:
         task = self.task

@@ -107,6 +107,7 @@ def test_without_a_family_the_observation_is_the_state_and_cannot_be_set():
 
 @pytest.mark.parametrize("change, match", [
     (dict(state_low=[-1, -1, -1], state_high=[1, 1, 1], target=([-0.1], [0.1])), "3 states"),
+    (dict(state_low=[-1], state_high=[1], target=([-0.1], [0.1]), initial_box=None), "1 states"),
     (dict(action_low=[-1, -1], action_high=[1, 1]), "2 inputs"),
     (dict(action_low=[-3.0], action_high=[3.0]), r"not inside the env's action space"),
     (dict(target=([2 * np.pi, 0.0], [3 * np.pi, 1.0])), "target .* outside the domain"),
