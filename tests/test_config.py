@@ -30,7 +30,8 @@ def test_round_trip_is_nested_and_exact():
 
 def test_old_flat_file_loads_into_the_sections():
     cfg = AgentConfig.from_dict(OLD_FLAT_VEHICLE)
-    assert cfg == preset("vehicle", "default")
+    # the preset of then, with the vehicle's control changed since (the sound tube)
+    assert cfg == preset("vehicle", "default", horizon=20, tighten="safety", gain_r=())
     assert cfg.data.source == "uniform" and cfg.error_bound.kind == "heldout_max"
     assert cfg.control.horizon == 20 and cfg.trajectory.horizon == 0
     assert cfg.model.hidden == (25,) and isinstance(cfg.control.q_weights, tuple)
@@ -44,7 +45,7 @@ def test_flat_and_section_overrides_agree():
     assert a == b and a.control.horizon == 7 and a.trajectory.horizon == 5
     assert a.data.source == "chirp" and c.control == a.control
     # the preset itself is unchanged
-    assert PRESETS["vehicle"]["default"].control.horizon == 20
+    assert PRESETS["vehicle"]["default"].control.horizon == 15
 
 
 def test_every_flat_name_reaches_a_field():

@@ -204,9 +204,14 @@ def _config(**flat) -> AgentConfig:
 _PAPER_TRAINING = dict(train_preset="paper")
 # A stiff error feedback for the upright pendulum: the minimax gain must dominate the model's
 # bias at the (unstable) 45-degree equilibrium, else the hold drifts out of the target.
-# The vehicle's one-step model error is a large part of its step (0.05 m): the nominal restarts
-# at the measured state every step (Chisci et al. 2001) and only the safety rows are tightened.
-_VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=20, reinit="always", tighten="safety")
+# The vehicle: the sound tube (tighten="tube": the network-deviation bound in W, no neuron facet
+# tightened), re-solved from the measured state every step (Chisci et al. 2001); a failed re-solve
+# keeps the last certified plan with K_e acting.  The error gain's input weight is 100 x the
+# MPC's: the cheap-input gain (|K| ~ 4) swings the input so far across the neurons that the
+# deviation bound triples the tube every step; 15 steps: 10 left a start standing still in its
+# cell (a fixed point of the mode iteration), 20 outgrew the tube on a third of the steps.
+_VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=15, reinit="always", tighten="tube",
+                        gain_r=(0.25, 0.25))
 # The leg's one-step velocity error (W) is of the order of what the torque limits can change in a
 # step (about 0.01-0.03 m/s): as for the vehicle, the nominal restarts at the measured state every
 # step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
