@@ -13,6 +13,7 @@ import csv
 import numpy as np
 
 from agents.abstraction.control.status import CERTIFIED, UNCERTIFIED
+from agents.abstraction.model.error_bound import coverage
 
 
 def _step_rates(logs):
@@ -70,11 +71,9 @@ def _closed_loop_error(agent, records):
     X = np.vstack(X)
     U = np.vstack([r.actions for r in records if len(r.actions)])
     Xn = np.vstack([r.states[1:] for r in records if len(r.actions)])
-    keep = np.all(np.isfinite(Xn), axis=1)
-    err = np.abs(Xn[keep] - agent.network.forward(np.hstack([X[keep], U[keep]])))
-    inside = np.all(err <= agent.epsilon, axis=1)
-    return {"n": int(keep.sum()), "coverage": float(inside.mean()) if inside.size else None,
-            "max": err.max(0).tolist() if err.size else None}
+    cov, worst = coverage(agent.network, agent.epsilon, X, U, Xn)
+    return {"n": int(np.all(np.isfinite(Xn), axis=1).sum()), "coverage": cov,
+            "max": None if worst is None else worst.tolist()}
 
 
 def summarise(benchmark, seeds_out, preset_name, extra=None):

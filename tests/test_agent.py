@@ -197,3 +197,22 @@ def test_preflight_diagnosis_passes_then_fails_when_eps_exceeds_the_input_author
     finally:
         agent.set_disturbance_bound(bound)
     assert agent.report["diagnosis"]["certifiable"]
+
+
+def test_closed_loop_refinement_adds_the_visited_transitions_and_relearns():
+    """refine_error_bound: measured coverage below the level -> the closed loop's transitions join
+    the data, eps is recomputed, and the statement names the mixed law; the round's coverage is
+    eps's on exactly those transitions."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", max_episode_steps=40)
+    agent = AbstractionAgent(env, preset("pendulum", "quick", samples=400)).learn(seed=1)
+    before = agent.samples
+    history = agent.refine_error_bound(rounds=1, episodes=2, level=1.01)   # unreachable: refits
+    assert [h["round"] for h in history] == [0, 1]
+    assert history[0]["samples"] == before and history[0]["transitions"] > 0
+    assert agent.samples == before + history[0]["transitions"]
+    assert history[1]["epsilon"] == agent.epsilon.tolist() != history[0]["epsilon"]
+    assert "closed-loop" in agent.report["error_bound"]["data"]
+    assert agent.report["closed_loop_refinement"] == history
+    assert 0.0 <= history[1]["coverage"] <= 1.0
+    with pytest.raises(ValueError, match="rounds >= 1"):
+        agent.refine_error_bound(rounds=0)

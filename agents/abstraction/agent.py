@@ -72,7 +72,7 @@ from .cells.labels import label_cells
 from .control.minimax import robust_gain
 from .control.safety import SafetyPolicy
 from .model.deviation import NetworkDeviation
-from .model.error_bound import heldout_errors
+from .model.error_bound import coverage as epsilon_coverage, heldout_errors
 from .model.network import ReLUNetwork
 from .cells.keys import key_pattern
 from .cells.partition import CellComplex
@@ -154,10 +154,13 @@ class AbstractionAgent:
         self.restarts = 0               # per episode: new trajectories (trajectory.restart)
 
     # ------------------------------------------------------------------ offline
-    def learn(self, seed: int = 0, progress: bool = False, data=None) -> "AbstractionAgent":
+    def learn(self, seed: int = 0, progress: bool = False, data=None,
+              data_source: str | None = None) -> "AbstractionAgent":
         """Run the offline pipeline (module docstring, steps 1-6) for ``seed``; with ``data``
         ((X, U, X_next), a dict or .npz path with those keys, or a Minari dataset) the model learns
-        from those transitions and the env is not sampled."""
+        from those transitions and the env is not sampled (``data_source`` names their sampling
+        law in the error-bound statement).  With ``error_bound.closed_loop_rounds`` > 0 and no
+        ``data``, eps is then refined on the closed loop (:meth:`refine_error_bound`)."""
         from .model.training import ReLUModel  # the only torch module: imported where it is needed
 
         cfg, task, timing = self.config, self.task, {}
@@ -167,6 +170,8 @@ class AbstractionAgent:
             X, U, Xn, source = self._collect(seed, progress)
         else:
             X, U, Xn, source = as_transitions(data, task.n_state, task.n_action)
+            source = data_source or source
+        self._data = (X, U, Xn, source)
         timing["data_s"] = time.perf_counter() - t
         n_val = max(1, int(round(cfg.data.validation_fraction * len(X))))
         perm = np.random.default_rng(seed).permutation(len(X))
@@ -236,7 +241,50 @@ class AbstractionAgent:
                                           action_names=task.action_names)},
         }
         self._report_diagnosis()
+        if data is None and cfg.error_bound.closed_loop_rounds > 0:
+            self.refine_error_bound(cfg.error_bound.closed_loop_rounds,
+                                    cfg.error_bound.closed_loop_episodes, progress=progress)
         return self
+
+    def refine_error_bound(self, rounds: int, episodes: int = 4, level: float | None = None,
+                           progress: bool = False) -> list[dict]:
+        """Close the gap between the sampling law and the closed loop (DESIGN.md, "eps"): per
+        round, run ``episodes`` closed-loop episodes from fresh starts (the task's initial box,
+        never its default start, which the evaluation uses), measure eps's coverage on their
+        transitions, and while it is below ``level`` (default N/(N+1), the held-out statement's)
+        add them to the data, re-learn (model, eps, cells, plan) and measure again.  The
+        statement of the final eps is then about the mixture of both laws.  Returns, and keeps in
+        ``report["closed_loop_refinement"]``, per round: samples, the transitions measured, their
+        coverage, eps."""
+        from agents.evaluation import initial_states, run_episode
+
+        if rounds < 1 or episodes < 1:
+            raise ValueError(f"refine_error_bound needs rounds >= 1 and episodes >= 1, got "
+                             f"{rounds}, {episodes}")
+        base_source = self._data[3]
+        history = []
+        for r in range(rounds + 1):           # the last round measures only
+            starts = initial_states(self.env, episodes + 1, seed=10_000 * (self.seed + 1) + r)[1:]
+            recs = [run_episode(self.env, self, seed=10_000 * (self.seed + 1) + 100 * r + k,
+                                initial_state=x0) for k, x0 in enumerate(starts)]
+            recs = [rec for rec in recs if len(rec.actions)]
+            Xc = np.vstack([rec.states[:-1] for rec in recs])
+            Uc = np.vstack([rec.actions for rec in recs])
+            Xnc = np.vstack([rec.states[1:] for rec in recs])
+            n_heldout = self.report["error_bound"]["n_heldout"]
+            target = n_heldout / (n_heldout + 1) if level is None else level
+            cov, _ = epsilon_coverage(self.network, self.epsilon, Xc, Uc, Xnc)
+            history.append({"round": r, "samples": self.samples, "transitions": int(len(Xc)),
+                            "coverage": cov, "level": target, "epsilon": self.epsilon.tolist()})
+            if cov is None or cov >= target or r == rounds:
+                break
+            keep = np.all(np.isfinite(Xnc), axis=1)
+            X, U, Xn, _ = self._data
+            self.learn(self.seed, progress, data=(np.vstack([X, Xc[keep]]), np.vstack([U, Uc[keep]]),
+                                                  np.vstack([Xn, Xnc[keep]])),
+                       data_source=f"{base_source} + closed-loop transitions")
+        self.report["closed_loop_refinement"] = history
+        return history
 
     def _error_bound_statement(self, n_heldout: int, n_training: int, source: str) -> dict:
         """What eps means (DESIGN.md, "eps"): per state dimension the largest error on N held-out

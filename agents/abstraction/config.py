@@ -49,6 +49,8 @@ class ErrorBoundConfig:
     kind: str = "heldout_max"           # which bound sets W
     safety_factor: float = 1.5          # paper: tube radius 1.5 x max model error
     confidence_beta: float = 1e-3       # confidence 1 - beta of the held-out bound's statement
+    closed_loop_rounds: int = 0         # rounds of closed-loop refinement (agent.refine_error_bound)
+    closed_loop_episodes: int = 4       # episodes per round, from fresh starts
 
 
 @dataclass(frozen=True)
@@ -229,8 +231,11 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     "vehicle": {
         "paper": _config(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
                          **_VEHICLE_CONTROL),
+        # eps refined on the closed loop's own transitions (agent.refine_error_bound): the
+        # uniform held-out max covers 87-94 % of them, one refit 100 %
         "default": _config(samples=1500, hidden=(25,), target="delta",
-                           train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL),
+                           train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL,
+                           error_bound={"closed_loop_rounds": 2}),
         "quick": _config(samples=1500, hidden=(25,), target="delta",
                          train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL),
     },

@@ -22,8 +22,10 @@ FALLBACK_SHIFTED (the previous plan shifted by one step), FALLBACK_GAIN (a stabi
 toward the reference: u = u_ref - K (x - x_ref), clipped) or FALLBACK_HOLD (the reference input,
 or the last action, held: only without a best-effort MPC, or where no cell holds the state).
 
-Certification of a step (``CERTIFIED``): the QP with the scheme's tube was solved as posed
-(OPTIMAL). What that certifies depends on the scheme (README, "What is and is not guaranteed").
+Certification of a step (``CERTIFIED``, and per step ``StepInfo.certified``): the QP with the
+scheme's tube was solved as posed (OPTIMAL); with the network-deviation tube also a step that goes
+on along such a plan while the state is in its tube (``controller``). What that certifies depends
+on the scheme (README, "What is and is not guaranteed").
 """
 from __future__ import annotations
 

@@ -25,6 +25,12 @@ Tube (error sets E_i, zonotopes with centre 0):
   is x_bar_1 + w); the later steps keep the same margin instead of a growing one -- for long
   horizons over which the stage-wise tube of a system with unstabilisable directions (a car's
   position) outgrows the domain. It certifies the next step, not recursive feasibility.
+* ``deviation`` (optional, ``model.deviation.NetworkDeviation``): with the stage-wise tube,
+  E_{i+1} = A_K,i E_i + W + D_i, D_i the box of the network's departure from sigma_i's affine map
+  on sigma_i + E_i (exact from the weights).  The real pair may then leave the nominal's cell, so
+  the neuron facets need no tightening, and the tube holds over the whole horizon under
+  u = u_bar_i - K_i e_i (assumptions in ``model.deviation``); it starts from E_0 = {0} (a
+  nominal re-solved at the measured state).
 * ``tighten_rows(mode)`` (optional) says which rows of a mode's polytope are tightened; the others
   bind the nominal only. The agent uses it to tighten the safety rows (domain walls, obstacle and
   target faces) and leave the neuron facets untightened when the nominal restarts at the measured

@@ -66,6 +66,18 @@ def heldout_errors(network: ReLUNetwork, X, U, X_next, quantiles=(0.5, 0.9, 0.99
     return out
 
 
+def coverage(network: ReLUNetwork, epsilon, X, U, X_next) -> tuple[float | None, np.ndarray | None]:
+    """(fraction of the transitions with |x_next - NN(x, u)| <= epsilon in every state dimension,
+    largest error per dimension); (None, None) without a finite transition.  Rows with a
+    non-finite next state (an episode cut short) are skipped."""
+    X, U, X_next = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (X, U, X_next))
+    keep = np.all(np.isfinite(X_next), axis=1)
+    if not keep.any():
+        return None, None
+    err = np.abs(X_next[keep] - network.forward(np.hstack([X[keep], U[keep]])))
+    return float(np.mean(np.all(err <= np.asarray(epsilon, float), axis=1))), err.max(0)
+
+
 def net_lipschitz(network: ReLUNetwork, patterns) -> np.ndarray:
     """Per output dim, max over the given cells' patterns of ||row i of [A B]||_2."""
     L = np.zeros(network.n_state)
