@@ -113,7 +113,17 @@ def parse_args(argv=None):
                    help="QP solver of the abstraction agent's tube-MPC and trajectory optimiser: "
                         "daqp or any installed qpsolvers solver (benchmarks/control.py --solvers "
                         "compares them; default: the preset's, daqp)")
+    p.add_argument("--agent-config", default="{}", metavar="JSON",
+                   help="overrides of the abstraction agent's preset (a JSON object of "
+                        """AgentConfig.replace arguments: flat names or sections), e.g. '{"control": """
+                        """{"tighten": "safety", "horizon": 20}}' (default: none)""")
     args = p.parse_args(argv)
+    try:
+        args.agent_config = json.loads(args.agent_config)
+    except json.JSONDecodeError as err:
+        p.error(f"--agent-config must be a JSON object, got {args.agent_config!r} ({err})")
+    if not isinstance(args.agent_config, dict):
+        p.error(f"--agent-config must be a JSON object, got {args.agent_config!r}")
     try:
         args.env_kwargs = json.loads(args.env_kwargs)
     except json.JSONDecodeError as err:
@@ -144,6 +154,15 @@ def parse_args(argv=None):
             check_solver(args.qp_solver)
         except ValueError as err:
             p.error(f"--qp-solver: {err}")
+        args.agent_config = {**args.agent_config, "qp_solver": args.qp_solver}
+    if args.agent_config:   # fail fast: unknown keys are named
+        from agents.abstraction.config import preset
+
+        for name in args.benchmarks:
+            try:
+                preset(name, _agent_preset(args.preset), **args.agent_config)
+            except (TypeError, ValueError) as err:
+                p.error(f"--agent-config {args.agent_config}: {err}")
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
     args.episodes = DEFAULT_EPISODES[args.preset] if args.episodes is None else args.episodes
     agents = list(AGENTS) if args.agent == "all" else [a.strip() for a in args.agent.split(",") if a.strip()]
@@ -192,7 +211,7 @@ def benchmark_of(name: str, env_kwargs=None):
 
 
 def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variants=None,
-             keep_agent: bool = True, agent_dir=None, env_kwargs=None, qp_solver=None):
+             keep_agent: bool = True, agent_dir=None, env_kwargs=None, overrides=None):
     """Learn one agent and run its episodes; returns plain data (JSON-able plus trajectories).
 
     ``variants``: [(label, env_kwargs)] of environments to run the same agent on (the pendulum's
@@ -201,7 +220,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     benchmark's own environment. Seed 0's agent is returned under ``_agent`` when ``keep_agent``
     (in-process runs) and saved to ``agent_dir`` when given (for the figures of parallel runs).
     ``env_kwargs``: over the benchmark's own (``benchmark_of``), under each variant's.
-    ``qp_solver``: over the preset's (``--qp-solver``).
+    ``overrides``: of the preset (``--agent-config``, ``--qp-solver``; AgentConfig.replace).
     """
     import gymnasium
 
@@ -214,9 +233,8 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     variants = variants or [("", {})]
     envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
-    overrides = {} if qp_solver is None else {"qp_solver": qp_solver}
     agent = AbstractionAgent(envs[0], preset(benchmark, "default" if preset_name == "full" else preset_name,
-                                             **overrides))
+                                             **(overrides or {})))
     try:
         agent.learn(seed=seed)
     except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
@@ -312,10 +330,9 @@ def sweep_units(args):
                 if agent == "abstraction":
                     from agents.abstraction.config import preset
 
-                    qp_solver = getattr(args, "qp_solver", None)
+                    overrides = dict(getattr(args, "agent_config", {}))
                     spec["variants"] = _abstraction_variants(name)
-                    spec["qp_solver"] = qp_solver
-                    overrides = {} if qp_solver is None else {"qp_solver": qp_solver}
+                    spec["overrides"] = overrides
                     agent_config = json.loads(preset(name, _agent_preset(args.preset), **overrides).to_json())
                     artefacts = out / name / "agent_seed0" if seed == 0 else None
                 else:
@@ -348,7 +365,7 @@ def run_unit(spec):
             agent_dir = Path(tmp) / "agent" if seed == 0 else None
             out = run_seed(name, spec["preset"], seed, spec["episodes"], spec.get("variants"),
                            keep_agent=False, agent_dir=agent_dir, env_kwargs=spec["env_kwargs"],
-                           qp_solver=spec.get("qp_solver"))
+                           overrides=spec.get("overrides"))
             out.pop("_agent_dir", None)
             files = pack_dir(agent_dir) if agent_dir is not None and agent_dir.is_dir() else {}
         return {"result": out, "files": files}

@@ -169,3 +169,16 @@ def test_uncertified_and_fallback_steps_are_not_counted_as_certified():
     assert rates["uncertified_step_rate"] == pytest.approx(4 / 8)
     assert rates["best_effort_rate"] == pytest.approx(1 / 8)
     assert rates["qp_fallback_rate"] == pytest.approx(3 / 8)
+
+
+def test_agent_config_overrides_reach_the_units_and_bad_keys_are_named(capsys):
+    import evaluate
+
+    args = evaluate.parse_args(["--benchmark", "vehicle", "--agent-config",
+                                '{"control": {"tighten": "safety", "horizon": 20}}'])
+    control = evaluate.sweep_units(args)[0].config["agent_config"]["control"]
+    assert control["tighten"] == "safety" and control["horizon"] == 20
+    for bad in ('{"control": {"horizn": 3}}', '[1, 2]', '{oops'):
+        with pytest.raises(SystemExit):
+            evaluate.parse_args(["--benchmark", "vehicle", "--agent-config", bad])
+    assert "horizn" in capsys.readouterr().err
