@@ -206,3 +206,27 @@ def test_one_step_tracker_reoptimises_every_step_until_the_last_ones():
     x, in_tube, after = _track(tracker, np.zeros(2))
     assert tracker.reoptimisations == 80 - 20 + 1
     assert after is None and abs(x[0] - np.pi) < 0.15
+
+
+def test_tracked_steps_count_as_certified_only_where_the_tube_holds_along_the_trajectory(swing):
+    """A step k > 0 of an OPTIMAL trajectory is certified only with a sound tube (every neuron
+    facet tightened, or the deviation bound) and while x is in its tube; a step just optimised
+    from x is certified either way."""
+    mpc, s = swing
+    assert s.status == "optimal" and mpc.tube == "stagewise"
+    rng = np.random.default_rng(0)
+    for sound in (False, True):
+        tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], sound_tube=sound)
+        tracker.start(np.zeros(2), solution=s)
+        x, certified = np.zeros(2), []
+        for _ in range(10):
+            u, info = tracker.step(x)
+            certified.append(info.certified)
+            x = step(x, u) + rng.uniform(-1e-4, 1e-4, 2)
+        assert certified == [True] + [sound] * 9
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], sound_tube=True)
+    tracker.start(np.zeros(2), solution=s)
+    tracker.step(np.zeros(2))
+    tracker.min_horizon = 10 ** 6                  # no re-optimisation: the step stays on s
+    u, info = tracker.step(s.x_bar[1] + 10 * mpc.eps)   # outside the tube
+    assert not tracker.last_in_tube and not info.certified
