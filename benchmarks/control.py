@@ -3,14 +3,15 @@
 ``controller``: the one-cell transition (3 states, 2 inputs) at horizons 10, 20, 40 (DAQP) and 20
 (OSQP); ``sequence``: the mode-sequence iteration over four cells (horizon 20).
 
-``--solvers [a,b,...]`` compares the QP solvers (``qp.installed_solvers()``, default
-all) side by side instead: on the transition benchmark at horizons 10/20/40, the closed-loop step
-latency with each solver, and every QP of DAQP's closed loop replayed with each solver (per-QP
-latency, max |du| of the inputs against DAQP's, relative to the input range, and the QPs whose
-status differs from DAQP's); on the swing-up's long trajectory QP (``--agent-dir`` or learnt at
-``--preset``), the QPs of one trajectory optimisation replayed the same way, in the condensed
-(dense) form the controller solves and, for the solvers with a sparse back-end, in the lifted
-(sparse) form of ``lifted_qp``.
+``--solvers [a,b,...]`` compares the QP solvers (``qp.installed_solvers()``, default all) side
+by side instead: on the transition benchmark at horizons 10/20/40, the closed-loop step latency
+with each solver, and every QP of DAQP's closed loop replayed with each solver (per-QP latency,
+max |du| of the inputs against DAQP's relative to the input range, the largest relative objective
+gap, the QPs whose status differs from DAQP's, and a ``verdict``: "agrees" where max |du| <= 1e-6
+and no status differs, else "DISAGREES: ..." with what differs); on the swing-up's long
+trajectory QP (``--agent-dir`` or learnt at ``--preset``), the QPs of one trajectory optimisation
+replayed the same way, in the condensed (dense) form the controller solves and, for the solvers
+with a sparse back-end, in the lifted (sparse) form of ``lifted_qp``.
 
 python benchmarks/control.py --json      (timings depend on the (shared) machine)
 python benchmarks/control.py --solvers [--steps 300] [--agent-dir DIR | --preset quick] [--json]
@@ -259,12 +260,28 @@ def _placed(M, r0, c0, shape):
     return sp.coo_matrix((M.data, (M.row + r0, M.col + c0)), shape=shape)
 
 
+AGREEMENT_BAR = 1e-6   # max |du| relative to the input range for a solver to agree with DAQP
+
+
+def verdict(row, bar=AGREEMENT_BAR):
+    """"agrees" where a replayed row's inputs are within ``bar`` of DAQP's (relative to the input
+    range) and every status is DAQP's, else "DISAGREES: ..." naming what differs."""
+    why = []
+    if row["max_du_rel"] > bar:
+        why.append(f"max|du|={row['max_du_rel']:.1e} > {bar:.0e}")
+    if row["status_mismatches"]:
+        why.append(f"{row['status_mismatches']} of {row['qps']} statuses differ, {row['statuses']}")
+    return "DISAGREES: " + "; ".join(why) if why else "agrees"
+
+
 def replay(records, solver, formulation="dense"):
     """Each recorded QP solved again with ``solver``: the condensed one through a DenseQP per
     recorded problem (as the MPC caches them), or ``lifted_qp``'s.  Returns the per-QP solve
     latency (ms), max |du| of the inputs against the recorded solution relative to the input
-    range, and the statuses (counts, and how many differ from the recorded ones)."""
-    lat, du, statuses, mismatches = [], 0.0, {}, 0
+    range, the largest objective gap |J - J_rec| / max(1, |J_rec|) (J: the condensed objective at
+    the solver's v, J_rec at the recorded one), the statuses (counts, and how many differ from the
+    recorded ones) and the :func:`verdict`."""
+    lat, du, gap, statuses, mismatches = [], 0.0, 0.0, {}, 0
     qps = {}
     for rec in records:
         ref, prob = rec["result"], rec["prob"]
@@ -285,10 +302,16 @@ def replay(records, solver, formulation="dense"):
             nu, mpc = prob.nu, rec["mpc"]
             span = np.tile(mpc.u_high - mpc.u_low, nu // mpc.m)
             du = max(du, float(np.max(np.abs(res.x[:nu] - ref.x[:nu]) / span)))
+            obj, obj_ref = (0.5 * v @ (rec["qp"].H @ v) + rec["f"] @ v
+                            for v in (res.x[:ref.x.size], ref.x))
+            gap = max(gap, abs(obj - obj_ref) / max(1.0, abs(obj_ref)))
     lat = np.array(lat) * 1e3
-    return {"solver": solver, "formulation": formulation, "qps": len(records),
-            "median_ms": float(np.median(lat)), "p99_ms": float(np.percentile(lat, 99)),
-            "max_du_rel": du, "statuses": statuses, "status_mismatches": int(mismatches)}
+    row = {"solver": solver, "formulation": formulation, "qps": len(records),
+           "median_ms": float(np.median(lat)), "p99_ms": float(np.percentile(lat, 99)),
+           "max_du_rel": du, "obj_gap_rel": float(gap), "statuses": statuses,
+           "status_mismatches": int(mismatches)}
+    row["verdict"] = verdict(row)
+    return row
 
 
 def bench_solvers(solvers, steps, agent_dir=None, preset_name="default", trajectory_qps=12):
@@ -333,13 +356,14 @@ def bench_solvers(solvers, steps, agent_dir=None, preset_name="default", traject
 
 
 def _solver_table(res):
-    lines = ["problem        solver    form    step med/p99 ms   QP med/p99 ms      max|du|/range  "
-             "status (mismatch vs DAQP)"]
+    lines = ["problem         solver    form    step med/p99 ms   QP med/p99 ms      max|du|/range  "
+             "obj gap   status (mismatch vs DAQP)  verdict"]
     for r in res["transition"] + res["swingup"]:
         prob = f"transition N={r['horizon']}" if "horizon" in r else "swing-up"
         step = f"{r['step_median_ms']:7.3f} {r['step_p99_ms']:8.3f}" if "horizon" in r else " " * 16
-        lines.append(f"{prob:<15}{r['solver']:<10}{r['formulation']:<8}{step}  {r['median_ms']:8.3f} "
-                     f"{r['p99_ms']:8.3f}  {r['max_du_rel']:13.2e}  {r['statuses']} ({r['status_mismatches']})")
+        lines.append(f"{prob:<16}{r['solver']:<10}{r['formulation']:<8}{step}  {r['median_ms']:8.3f} "
+                     f"{r['p99_ms']:8.3f}  {r['max_du_rel']:13.2e}  {r['obj_gap_rel']:8.1e}  "
+                     f"{r['statuses']} ({r['status_mismatches']})  {r['verdict']}")
     return "\n".join(lines)
 
 

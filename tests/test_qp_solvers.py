@@ -1,7 +1,8 @@
 """QP solver choice: every installed solver through ``agents.abstraction.control.qp`` gives
 DAQP's solution on a transition QP, reports an infeasible QP as infeasible, and an unknown name
 raises naming the installed solvers; the lifted (sparse) form of ``benchmarks/control.py
---solvers`` has the condensed form's solution."""
+--solvers`` has the condensed form's solution, and its verdict flags inputs beyond 1e-6 of the
+input range or a status that differs from DAQP's."""
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -106,3 +107,29 @@ def test_lifted_form_has_the_condensed_solution():
         if res.ok:
             nu = r["prob"].nu
             np.testing.assert_allclose(res.x[:nu], r["result"].x[:nu], atol=2e-6)   # HiGHS: ~3e-7
+
+
+def test_benchmark_verdict_flags_inputs_beyond_the_bar():
+    # the --solvers replay against a recorded DAQP solution: the same QP re-solved agrees; with
+    # the recorded inputs moved by 4e-6 (2e-6 of the input range 2) it is reported as disagreeing
+    import dataclasses
+
+    from control import QPRecorder, replay, verdict
+
+    mpc, cur, nxt = transition("daqp")
+    with QPRecorder() as rec:
+        mpc.solve([-0.2, 0.1, 0.05], [cur] * 8, terminal_from_mode(nxt), x_ref=[0.25, 0, 0],
+                  terminal_soft=True)
+    row = replay(rec.records, "daqp")
+    assert row["verdict"] == "agrees" and row["max_du_rel"] <= 1e-12 and row["obj_gap_rel"] <= 1e-12
+    r = rec.records[0]
+    moved = r["result"].x.copy()
+    moved[0] += 4e-6
+    r["result"] = dataclasses.replace(r["result"], x=moved)
+    row = replay(rec.records, "daqp")
+    assert row["max_du_rel"] == pytest.approx(2e-6, rel=1e-3)
+    assert row["verdict"].startswith("DISAGREES") and "max|du|=2.0e-06" in row["verdict"]
+    # a status that differs from DAQP's is a disagreement whatever |du| is
+    assert verdict(dict(row, max_du_rel=0.0, status_mismatches=3, qps=4,
+                        statuses={"optimal": 1, "max_iter": 3})).startswith("DISAGREES: 3 of 4")
+    assert verdict(dict(row, max_du_rel=9e-7, status_mismatches=0)) == "agrees"

@@ -124,19 +124,28 @@ def check_solver(solver: str) -> str:
 
 # Per-solver settings of the qpsolvers path, chosen on the recorded QPs of
 # ``benchmarks/control.py --solvers`` so that the inputs agree with DAQP's (an active-set solver,
-# exact up to rounding) well within 1e-6 of the input range: the interior-point and proximal
-# solvers also stop on the duality gap (their residual tolerances alone left 4e-4 (ProxQP), 4e-5
-# (PIQP), 4e-6 (Clarabel) on the soft-terminal QPs); OSQP is polished (exact once its active set
-# is right; 1e-9 without polishing took up to 200000 iterations) and capped at 20000 iterations,
-# reported "max_iter" past them.  HiGHS runs on its defaults.
+# exact up to rounding; HiGHS without regularisation agrees with it to 5e-11) within 1e-6 of the
+# input range.  The swing-up's trajectory QP is flat: its objective changes by ~1e-16 relative
+# for a 1e-5 change of the inputs, so the interior-point and proximal solvers stop on the duality
+# gap at tolerances near rounding.  PIQP: eps 1e-9 / 1e-10 left 8e-4 there and 4e-6 on the
+# transition QPs, 1e-12 / 1e-14 under 1e-7.  Clarabel also with a smaller static regularisation
+# (1e-8 left 1e-5; gap tolerances of 1e-12 ended "almost solved").  HiGHS with its QP
+# regularisation at 1e-12 (its default 1e-7 left 2e-7 on the transition QPs, 1e-5 on the
+# swing-up).  OSQP is polished (exact once its active set is right; 1e-9 without polishing took up
+# to 200000 iterations) and capped at 20000 iterations, reported "max_iter" past them: 11 of the
+# transition QPs, whose soft-terminal slack weighs 1e5 (10 of them still at 200000).  ProxQP
+# reports the cell-constrained swing-up QP primal infeasible with its preconditioner and 5
+# transition QPs infeasible without it; it keeps it.
 _SETTINGS = {
     "osqp": dict(eps_abs=1e-6, eps_rel=1e-6, polishing=True, polish_refine_iter=10,
                  max_iter=20000, eps_prim_inf=1e-9, eps_dual_inf=1e-9),
     "proxqp": dict(eps_abs=1e-9, eps_rel=0.0, check_duality_gap=True, eps_duality_gap_abs=1e-9,
                    eps_duality_gap_rel=0.0),
-    "piqp": dict(eps_abs=1e-9, eps_rel=1e-10, check_duality_gap=True, eps_duality_gap_abs=1e-9,
-                 eps_duality_gap_rel=1e-10),
-    "clarabel": dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10),
+    "piqp": dict(eps_abs=1e-12, eps_rel=1e-14, check_duality_gap=True, eps_duality_gap_abs=1e-12,
+                 eps_duality_gap_rel=1e-14),
+    "clarabel": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-14, tol_feas=1e-12, tol_ktratio=1e-10,
+                     static_regularization_constant=1e-12),
+    "highs": dict(qp_regularization_value=1e-12),
 }
 
 # The solvers' own status names (OSQP's ``info.status``, Clarabel's ``SolverStatus``, PIQP's
