@@ -11,8 +11,9 @@ step's cell map). The QP is
 where a row of step i (the cell of sigma_i, the guards, the domain, the terminal set) is tightened
 by t = h_{E_i}(c) for its direction c = h_x - K_i' h_u, the support of the error set E_i of the tube
 (``TubeMPC`` module docstring; with ``mpc.deviation``, E_{i+1} = A_K,i E_i + W + D_i, D_i the box
-of the network's departure from sigma_i's affine map on sigma_i + E_i, ``model.deviation``): t0 for E_0 = {0} and the map ``Mall`` turning E_0's generators
-into the extra row, input-bound and tube-width tightenings. H, G and the maps depend only on the
+of the network's departure from sigma_i's affine map on sigma_i + E_i, ``model.deviation``): t0
+for E_0 = {0} and the map ``Mall`` turning E_0's generators into the extra row, input-bound and
+tube-width tightenings. H, G and the maps depend only on the
 mode sequence, the terminal set and two flags, so a ``CondensedQP`` is built once per such key
 (``TubeMPC._problem``) and re-solved with new vectors every control step. ``Cz``, ``cz`` and ``dd``
 give the part of the cost (33) free of v, so that the reported cost is J itself.
