@@ -118,18 +118,18 @@ def parse_args(argv=None):
                         """AgentConfig.replace arguments: flat names or sections), e.g. '{"control": """
                         """{"tighten": "safety", "horizon": 20}}' (default: none)""")
     args = p.parse_args(argv)
-    try:
-        args.agent_config = json.loads(args.agent_config)
-    except json.JSONDecodeError as err:
-        p.error(f"--agent-config must be a JSON object, got {args.agent_config!r} ({err})")
-    if not isinstance(args.agent_config, dict):
-        p.error(f"--agent-config must be a JSON object, got {args.agent_config!r}")
-    try:
-        args.env_kwargs = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as err:
-        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({err})")
-    if not isinstance(args.env_kwargs, dict):
-        p.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+
+    def json_object(option, text):
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as err:
+            p.error(f"{option} must be a JSON object, got {text!r} ({err})")
+        if not isinstance(value, dict):
+            p.error(f"{option} must be a JSON object, got {text!r}")
+        return value
+
+    args.agent_config = json_object("--agent-config", args.agent_config)
+    args.env_kwargs = json_object("--env-kwargs", args.env_kwargs)
     names = sorted(BENCHMARKS) if args.benchmark == "all" else [
         b.strip() for b in args.benchmark.split(",") if b.strip()]
     bad = [b for b in names if b not in BENCHMARKS]

@@ -82,22 +82,30 @@ def _tube_mpc(net, cx, eps, K, deviation, N=12):
                    tighten_rows=walls, deviation=NetworkDeviation(net) if deviation else None)
 
 
-def _worst_escape(net, sol, K, eps, rng, feedback=True, runs=100):
-    """Largest (|x_k - x_bar_k| - tube half-width) over closed loops of the network itself plus
-    a disturbance |w| <= eps, under u = u_bar_k - K (x - x_bar_k) (``feedback=False``:
-    u = u_bar_k): random vertices of W, and for every step k and state i the sequence that
-    drives the linear error dynamics of the nominal's cells to the tube's bound in i at k."""
-    n, N = net.n_state, len(sol.u_bar)
+def _disturbance_sequences(sol, K, eps, rng, runs=20):
+    """Random vertices of W, and per step k and state i the sequence that drives the linear error
+    dynamics of the nominal's cells to the tube's bound in i at k:
+    w_j = eps sign(e_i' Phi(k, j + 1)) for j < k."""
+    n, N = sol.x_bar.shape[1], len(sol.u_bar)
     AK = [md.A - md.B @ K for md in sol.modes]
     seqs = [eps * rng.choice([-1.0, 1.0], size=(N, n)) for _ in range(runs)]
     for k in range(1, N + 1):
         for i in range(n):
             for sign in (1.0, -1.0):
                 row, w = sign * np.eye(n)[i], np.zeros((N, n))
-                for j in range(k - 1, -1, -1):       # w_j = eps sign(row Phi(k, j + 1))
+                for j in range(k - 1, -1, -1):
                     w[j] = eps * np.sign(row)
                     row = row @ AK[j]
                 seqs.append(w)
+    return seqs
+
+
+def _worst_escape(net, sol, K, eps, rng, feedback=True, runs=100):
+    """Largest (|x_k - x_bar_k| - tube half-width) over closed loops of the network itself plus
+    a disturbance |w| <= eps (``_disturbance_sequences``), under u = u_bar_k - K (x - x_bar_k)
+    (``feedback=False``: u = u_bar_k)."""
+    N = len(sol.u_bar)
+    seqs = _disturbance_sequences(sol, K, eps, rng, runs)
     worst = -np.inf
     for w in seqs:
         x = sol.x_bar[0].copy()
@@ -144,23 +152,6 @@ def test_the_deviation_tube_holds_over_the_horizon_and_fails_without_the_bound_o
     assert _worst_escape(net, sol0, K, eps, rng) > 1e-6
     # the sound tube without the error feedback: the real state leaves it too
     assert _worst_escape(net, sol, K, eps, rng, feedback=False) > 1e-6
-
-
-def _disturbance_sequences(sol, K, eps, rng, runs=20):
-    """Random vertices of W, and per step k and state i the sequence that drives the linear error
-    dynamics of the nominal's cells to the tube's bound in i at k (as ``_worst_escape``)."""
-    n, N = sol.x_bar.shape[1], len(sol.u_bar)
-    AK = [md.A - md.B @ K for md in sol.modes]
-    seqs = [eps * rng.choice([-1.0, 1.0], size=(N, n)) for _ in range(runs)]
-    for k in range(1, N + 1):
-        for i in range(n):
-            for sign in (1.0, -1.0):
-                row, w = sign * np.eye(n)[i], np.zeros((N, n))
-                for j in range(k - 1, -1, -1):
-                    w[j] = eps * np.sign(row)
-                    row = row @ AK[j]
-                seqs.append(w)
-    return seqs
 
 
 def test_the_controller_keeps_a_failed_resolve_on_the_certified_plan_with_the_gain_acting():
