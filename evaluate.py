@@ -125,7 +125,7 @@ def parse_args(argv=None):
         except json.JSONDecodeError as err:
             p.error(f"{option} must be a JSON object, got {text!r} ({err})")
         if not isinstance(value, dict):
-            p.error(f"{option} must be a JSON object, got {text!r}")
+            p.error(f"{option} must be a JSON object, got {value!r}")
         return value
 
     args.agent_config = json_object("--agent-config", args.agent_config)
