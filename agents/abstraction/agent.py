@@ -249,8 +249,9 @@ class AbstractionAgent:
     def refine_error_bound(self, rounds: int, episodes: int = 4, level: float | None = None,
                            progress: bool = False) -> list[dict]:
         """Close the gap between the sampling law and the closed loop (DESIGN.md, "eps"): per
-        round, run ``episodes`` closed-loop episodes from fresh starts (the task's initial box,
-        never its default start, which the evaluation uses), measure eps's coverage on their
+        round, run ``episodes`` closed-loop episodes from fresh starts (uniform in the task's
+        initial box, not its default start, which the evaluation uses; a task without an initial
+        box has only the default start), measure eps's coverage on their
         transitions, and while it is below ``level`` (default N/(N+1), the held-out statement's)
         add them to the data, re-learn (model, eps, cells, plan) and measure again.  The
         statement of the final eps is then about the mixture of both laws.  Returns, and keeps in
