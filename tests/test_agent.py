@@ -43,7 +43,9 @@ def test_equilibrium_input_respects_the_input_box():
 
 @pytest.mark.parametrize("bad, match", [(dict(tracking="waypoint"), "tracking 'waypoint'"),
                                         (dict(planner="astar"), "planner 'astar'"),
-                                        (dict(planner="none", tracking="waypoints"), "waypoints")])
+                                        (dict(planner="none", tracking="waypoints"), "waypoints"),
+                                        (dict(waypoint_step=0.0), "waypoint_step"),
+                                        (dict(waypoint_reach=-1.0), "waypoint_reach")])
 def test_unknown_or_inconsistent_tracking_and_planner_raise(bad, match):
     env = gymnasium.make("na_envs/InvertedPendulum-v0")
     with pytest.raises(ValueError, match=match):
@@ -173,6 +175,21 @@ def test_waypoint_route_survives_a_resized_tube(pendulum_agent):
     route, regions = agent.route, list(agent.route.regions)
     agent.set_disturbance_bound(np.asarray(agent.report["disturbance_bound"], float))
     assert agent.route is route and route.regions == regions and regions
+
+
+def test_every_episode_starts_from_the_learned_route(pendulum_agent):
+    """A re-plan in one episode (here: the route emptied, as a failed re-plan leaves it) is not
+    carried into the next: the first step restores the learned plan's regions."""
+    env, agent, _ = pendulum_agent
+    regions = list(agent.route.regions)
+    obs, _ = env.reset(seed=0)
+    agent.predict(obs, episode_start=True)
+    agent.route._follow(None)
+    agent.route.replans = 3
+    agent.predict(obs, episode_start=False)          # mid-episode: the route is left as it is
+    assert agent.route.regions == [] and agent.route.replans == 3
+    agent.predict(obs, episode_start=True)
+    assert agent.route.regions == regions and agent.route.replans == 0 and regions
 
 
 def test_preflight_diagnosis_passes_then_fails_when_eps_exceeds_the_input_authority(pendulum_agent):

@@ -33,8 +33,11 @@ Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
 Tracking (``config.tracking``): "target" tracks the target region's centre with the model's
 holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells
 grouped by their obstacle-face bits: the plan says on which side of each obstacle to go) and the
-target centre once the plan's last region is reached. Leaving the plan re-plans from the cell the
-state is in. "trajectory" (``agents.abstraction.control.trajectory``) optimises one long nominal motion
+target centre: a pursuit point on the polyline through their centres, the farthest in sight within
+reach (``planning.waypoint_step`` / ``_clearance`` / ``_reach``, planning/route.py). Leaving the
+route with nothing ahead in sight re-plans from the cell the state is in; every episode starts
+from the learned plan. "trajectory" (``agents.abstraction.control.trajectory``) optimises one
+long nominal motion
 (``trajectory_horizon`` steps) on the piecewise-affine model at learn time, from the task's
 initial state (re-optimised from another start, warm-started), tracks it with the per-cell minimax
 gains, re-optimises when the state leaves its tube, and hands over to the tube-MPC above (target
@@ -137,6 +140,12 @@ class AbstractionAgent:
             raise ValueError(f"unknown planning slice {cfg.planning.slice!r}; expected 'input' or 'joint'")
         if not 0 < cfg.planning.slice_width <= 1:
             raise ValueError(f"planning.slice_width must be in (0, 1], got {cfg.planning.slice_width!r}")
+        pl = cfg.planning
+        if (pl.waypoint_step is not None and pl.waypoint_step <= 0) or pl.waypoint_clearance < 0 \
+                or pl.waypoint_reach <= 0:
+            raise ValueError("planning.waypoint_step must be > 0 or None, waypoint_clearance >= 0 and "
+                             f"waypoint_reach > 0; got {pl.waypoint_step!r}, "
+                             f"{pl.waypoint_clearance!r}, {pl.waypoint_reach!r}")
         if cfg.planning.heuristic not in ("geodesic", "box"):
             raise ValueError(f"unknown planning heuristic {cfg.planning.heuristic!r}; expected 'geodesic' or 'box'")
         if cfg.planning.planner == "none" and cfg.control.tracking == "waypoints":
@@ -289,12 +298,10 @@ class AbstractionAgent:
                         tighten_inputs=self.safety.tighten_inputs)
 
     def _first_step_status(self, x0):
-        """Status of the controller's first step from x0 (a fresh controller, and the waypoint
-        route as it was: a start off the route would re-plan it)."""
-        r = self.route
-        kept = (list(r.regions), list(r.boxes), r.replans)
+        """Status of the controller's first step from x0 (a fresh controller; the waypoint route
+        restarted afterwards: a start off the route would re-plan it)."""
         x_ref, u_ref = self._reference(x0)
-        r.regions, r.boxes, r.replans = kept
+        self.route.restart()
         ctrl = HybridController(self.mpc, reinit=self.config.control.reinit)
         ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
                             u_ref=u_ref)
@@ -369,8 +376,14 @@ class AbstractionAgent:
         obstacle_bits = np.concatenate(self.safety.obstacle_bits).astype(int) \
             if self.safety.obstacle_bits else np.zeros(0, int)
         goal_dims = np.flatnonzero(np.diag(self.Q) < ratio * np.diag(self.Q).max())
+        # the pursuit point's step, clearance and reach: fractions of each position's range
+        pl, span = cfg.planning, np.where(np.isin(np.arange(n), goal_dims), 0.0, upper[:n] - lower[:n])
+        pursuit = pl.waypoint_step is not None
         self.route = WaypointRoute(self.complex, obstacle_bits, self.x_goal, self.u_ref, goal_dims,
-                                   self._plan)
+                                   self._plan, obstacles=self.labels if pursuit else None,
+                                   step=pl.waypoint_step * span if pursuit else None,
+                                   clearance=pl.waypoint_clearance * span,
+                                   reach=pl.waypoint_reach * span)
 
     def set_disturbance_bound(self, bound) -> None:
         """Re-size the tube for another disturbance level (Table 3's small/medium/large tubes):
@@ -596,7 +609,8 @@ class AbstractionAgent:
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             self._controller.reset()
             self._log = []
-            self.route.replans = self.restarts = 0
+            self.route.restart()
+            self.restarts = 0
             if self._tracker is not None:   # its time counts in the first step's solve_ms
                 t0 = time.perf_counter()
                 self._start_trajectory(x)

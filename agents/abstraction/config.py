@@ -80,6 +80,16 @@ class PlanningConfig:
     position_weight_ratio: float = 0.05  # state coordinates whose Q weight exceeds this fraction of
                                         # the largest are "positions": the geometric edge cost and
                                         # the waypoints measure and move those only
+    waypoint_step: float | None = 0.02  # pursuit point of tracking="waypoints" (planning/route.py):
+                                        # the route's polyline sampled every this fraction of each
+                                        # position's range, the farthest sample in sight tracked;
+                                        # None: always the next region's centre
+    waypoint_clearance: float = 0.02    # samples moved this fraction of each position's range away
+                                        # from the obstacles where there is room; in sight: the
+                                        # segment misses the obstacles grown by half of it
+    waypoint_reach: float = 0.15        # ... and the sample tracked lies within this fraction of
+                                        # each position's range of the state (vehicle: 0.75 m, what
+                                        # the 15-step horizon covers at full speed)
 
 
 @dataclass(frozen=True)

@@ -169,26 +169,63 @@ class CellLabels:
         every obstacle. On a refined complex the barrier cells tile the obstacles, so a free
         segment passes through free cells only; a move that jumps over an obstacle corner is
         refused."""
+        zb = np.asarray(getattr(b, "centre", b), float)
+        return bool(self.segments_free(a, zb[None, : self.complex.n_state])[0])
+
+    def _grown(self, clearance) -> list:
+        """Per obstacle (H, h, g): rows H z <= h + t g grow it by t times the box |d_j| <=
+        ``clearance``_j (g = |H| clearance, each face pushed out by its support)."""
+        c = np.broadcast_to(np.asarray(clearance, float), (self.complex.n_state,))
+        return [(H, h, np.abs(H) @ c) for H, h in self.obstacles]
+
+    def segments_free(self, a: Any, points, clearance=0.0) -> np.ndarray:
+        """Per row p of ``points`` (states), whether the segment from the state part of ``a`` (a
+        cell's centre or a point) to p avoids the interior of every obstacle, each first grown by
+        the box |d_j| <= ``clearance``_j (per state coordinate, or one number) -- or by the
+        largest fraction of it that leaves the start outside: a segment may go on as close to an
+        obstacle as its start already is, no closer."""
         n = self.complex.n_state
         za = np.asarray(getattr(a, "centre", a), float)[:n]
-        zb = np.asarray(getattr(b, "centre", b), float)[:n]
-        d = zb - za
-        for H, h in self.obstacles:
-            # t in [0, 1] with H (za + t d) < h - tol on every row: the open interior is met
-            lo, hi = 0.0, 1.0
-            slope, gap = H @ d, h - self.tol - H @ za
-            for s, g in zip(slope, gap):
-                if abs(s) < 1e-15:
-                    if g <= 0:
-                        lo, hi = 1.0, 0.0
-                        break
-                elif s > 0:
-                    hi = min(hi, g / s)
-                else:
-                    lo = max(lo, g / s)
-            if lo < hi:
-                return False
-        return True
+        d = np.atleast_2d(np.asarray(points, float))[:, :n] - za
+        free = np.ones(len(d), bool)
+        for H, h, g in self._grown(clearance):
+            excess = H @ za - h                     # > 0 on the rows the start lies beyond
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(g > 0, excess / g, np.where(excess > 0, np.inf, -np.inf))
+            grow = float(np.clip(0.999 * t.max(), 0.0, 1.0)) * g
+            # s in [0, 1] with H (za + s d) < h + grow - tol on every row: the interior is met
+            slope, gap = d @ H.T, h + grow - self.tol - H @ za
+            flat = np.abs(slope) < 1e-15
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.where(flat, 0.0, gap / slope)
+            lo = np.max(np.where(~flat & (slope < 0), s, 0.0), axis=1, initial=0.0)
+            hi = np.min(np.where(~flat & (slope > 0), s, 1.0), axis=1, initial=1.0)
+            outside = np.any(flat & (gap <= 0), axis=1)        # parallel to a row, beyond it
+            free &= ~((lo < hi) & ~outside)
+        return free
+
+    def push_out(self, points, clearance) -> np.ndarray:
+        """``points`` (states, rows) moved to the clearance from every obstacle, where there is
+        room: for an obstacle that is a box in the coordinates with ``clearance`` > 0, to the
+        distance 1 from it measured in units of the clearance (straight out from its nearest
+        point, so the points round its corners); for another polytope, out through the nearest
+        face of it grown as in :meth:`segments_free`. Obstacle by obstacle, in turn; a point not
+        freed so within the state domain, in as many moves as there are obstacles, stays."""
+        P = np.array(np.atleast_2d(points), float)
+        n = self.complex.n_state
+        c = np.broadcast_to(np.asarray(clearance, float), (n,))
+        lo, hi = self.complex.lower[:n], self.complex.upper[:n]
+        for i, p in enumerate(P):
+            q = p[:n].copy()
+            for _ in range(len(self.obstacles) + 1):
+                moved = [m for m in (_away(q, H, h, c) for H, h in self.obstacles) if m is not None]
+                if not moved:
+                    P[i, :n] = q
+                    break
+                q = moved[0]
+                if np.any(q < lo) or np.any(q > hi):
+                    break
+        return P
 
     def is_target(self, cell: Any) -> bool:
         if cell.key not in self._target:
@@ -242,6 +279,40 @@ def _state_domain(complex_: Any) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     n = complex_.n_state
     return np.asarray(lo, float)[:n], np.asarray(hi, float)[:n]
+
+
+def _away(q: np.ndarray, H: np.ndarray, h: np.ndarray, c: np.ndarray):
+    """q moved to the clearance ``c`` from the obstacle H z <= h (``CellLabels.push_out``), or
+    None where it is that far already."""
+    on = c > 0
+    rows = np.abs(H[:, on]) > 0
+    slack = h - H[:, ~on] @ q[~on]                  # the obstacle's section at q's other coordinates
+    if np.any(slack[~rows.any(axis=1)] < 0):        # beyond a row of the other coordinates
+        return None
+    if np.all(rows.sum(axis=1) <= 1):               # a box in the clearance coordinates
+        Hon, b = H[rows.any(axis=1)][:, on], slack[rows.any(axis=1)]
+        j = np.argmax(np.abs(Hon), axis=1)
+        a = Hon[np.arange(len(j)), j]
+        low = np.full(on.sum(), -np.inf)
+        high = np.full(on.sum(), np.inf)
+        np.maximum.at(low, j[a < 0], b[a < 0] / a[a < 0])
+        np.minimum.at(high, j[a > 0], b[a > 0] / a[a > 0])
+        near = np.clip(q[on], low, high)
+        s = (q[on] - near) / c[on]
+        d = float(np.linalg.norm(s))
+        if d >= 1.0:
+            return None
+        if d > 1e-12:
+            out = q.copy()
+            out[on] = near + (1 + 1e-9) * s / d * c[on]
+            return out
+    g = np.abs(H) @ c                               # inside: out through the nearest grown face
+    if not np.all(H @ q < h + g):
+        return None
+    norm = np.linalg.norm(H, axis=1)
+    depth = (h + g - H @ q) / norm
+    r = int(np.argmin(depth))
+    return q + (depth[r] + 1e-9) * H[r] / norm[r]
 
 
 def label_cells(
