@@ -30,8 +30,10 @@ def test_round_trip_is_nested_and_exact():
 
 def test_old_flat_file_loads_into_the_sections():
     cfg = AgentConfig.from_dict(OLD_FLAT_VEHICLE)
-    # the preset of then, with the vehicle's control changed since (the sound tube)
-    assert cfg == preset("vehicle", "default", horizon=20, tighten="safety", gain_r=())
+    # the preset of then, with the vehicle's control (the sound tube) and planning (the input
+    # slice with the geodesic heuristic) changed since
+    assert cfg == preset("vehicle", "default", horizon=20, tighten="safety", gain_r=(),
+                         slice="joint", heuristic="box")
     assert cfg.data.source == "uniform" and cfg.error_bound.kind == "heldout_max"
     assert cfg.control.horizon == 20 and cfg.trajectory.horizon == 0
     assert cfg.model.hidden == (25,) and isinstance(cfg.control.q_weights, tuple)

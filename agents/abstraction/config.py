@@ -222,6 +222,10 @@ _PAPER_TRAINING = dict(train_preset="paper")
 # cell (a fixed point of the mode iteration), 20 outgrew the tube on a third of the steps.
 _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=15, reinit="always", tighten="tube",
                         gain_r=(0.25, 0.25))
+# Plans over the input slice with the geodesic heuristic (README, "Planning on obstacle fields"):
+# over all joint cells A* exhausts its budget at 16 boxes, and a re-plan during an episode costs a
+# whole search.
+_VEHICLE_PLANNING = dict(slice="input", heuristic="geodesic")
 # The leg's one-step velocity error (W) is of the order of what the torque limits can change in a
 # step (about 0.01-0.03 m/s): as for the vehicle, the nominal restarts at the measured state every
 # step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
@@ -238,11 +242,13 @@ _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 PRESETS: dict[str, dict[str, AgentConfig]] = {
     "vehicle": {
         "paper": _config(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
-                         **_VEHICLE_CONTROL),
+                         **_VEHICLE_CONTROL, **_VEHICLE_PLANNING),
         "default": _config(samples=1500, hidden=(25,), target="delta",
-                           train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL),
+                           train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL,
+                           **_VEHICLE_PLANNING),
         "quick": _config(samples=1500, hidden=(25,), target="delta",
-                         train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL),
+                         train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL,
+                         **_VEHICLE_PLANNING),
     },
     "pendulum": {
         "paper": _config(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
