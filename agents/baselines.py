@@ -464,6 +464,9 @@ def train_baseline(benchmark_name_or_env_id: str, algo: str, budget_or_config="d
     n_envs, kwargs = _sb3_kwargs(config, n_actions)
     venv = make_vec_env(make, n_envs=n_envs, seed=config.seed)
     model = cls("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **kwargs)
+    # no output: SB3's own default logger makes an empty SB3-<date> folder in the temp dir per run
+    from stable_baselines3.common.logger import Logger
+    model.set_logger(Logger(folder=None, output_formats=[]))
     callback = _make_callback(config, bench, scaling, progress)
     t0 = time.perf_counter()
     model.learn(total_timesteps=config.total_timesteps, callback=callback)

@@ -170,3 +170,13 @@ def test_task_scaling_maps_the_boxes():
 def test_bad_input_raises_value_error(bad):
     with pytest.raises(ValueError):
         bad()
+
+
+def test_training_leaves_no_logger_folder_in_the_temp_dir(tmp_path, monkeypatch):
+    """SB3's default logger makes an empty SB3-<date> folder in the temp dir per training run."""
+    import tempfile
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    B.train_baseline("pendulum", "ppo", tiny_config("pendulum", "ppo", steps=64, curve_every=64), 0)
+    assert [p.name for p in scratch.iterdir() if p.name.startswith("SB3")] == []
