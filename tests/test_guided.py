@@ -121,6 +121,27 @@ def test_geodesic_heuristic_is_the_shortest_free_path_and_consistent():
             assert h.distance(a) <= math.dist(a, b) + h.distance(b) + 1e-9
 
 
+def test_geodesic_heuristic_with_a_heading_is_admissible_and_consistent():
+    """A cost measuring (x, y, heading): the plane's geodesic combined with the heading's distance
+    to the target interval, h = hypot(V_X, r)."""
+    pi = np.pi
+    boxes = plane_boxes([Box([-0.5, -1, -pi], [0.5, 1, pi])], (0, 1), [-2.5, -2.5, -pi], [2.5, 2.5, pi])
+    lo, hi = [1.6, -0.3, 1.0], [2.2, 0.3, 1.5]
+    h = GeodesicHeuristic(GeometricCost(3, dims=(0, 1, 2)), lo, hi, boxes)
+    plane = GeodesicHeuristic(GeometricCost(3, dims=(0, 1)), lo[:2], hi[:2], boxes)
+    assert h.distance([-2.0, 0.0, 0.0]) == pytest.approx(math.hypot(plane.distance([-2.0, 0.0]), 1.0))
+    assert h.distance([2.0, 0.0, 1.2]) == 0.0 and h.distance([2.0, 0.0, 2.0]) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="3 coordinates"):
+        h.distance([0.0, 0.0])
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([-2.5, -2.5, -pi], [2.5, 2.5, pi], (400, 3))
+    pts = pts[~((np.abs(pts[:, 0]) < 0.5) & (np.abs(pts[:, 1]) < 1.0))]
+    for a, b in zip(pts[::2], pts[1::2]):
+        assert h.distance(a) >= math.dist(a, np.clip(a, lo, hi)) - 1e-9       # admissible
+        if segment_free(a, b, boxes):
+            assert h.distance(a) <= math.dist(a, b) + h.distance(b) + 1e-9   # consistent
+
+
 def test_wall_to_the_border_is_not_passed_along_the_border():
     pi = np.pi
     wall = Box([-0.1, -2.5, -pi / 2], [0.1, 1.5, pi / 2])       # open only above y = 1.5

@@ -505,8 +505,8 @@ class AbstractionAgent:
             self.cost = CachedCost(geometric)
             if hasattr(task.target, "low"):         # A*: admissible and consistent
                 low, high = task.target.low[dims], task.target.high[dims]
-                if cfg.planning.heuristic == "geodesic" and dims.size == 2:
-                    boxes = plane_boxes(task.obstacles if cfg.cells.refine_regions else (), dims,
+                if cfg.planning.heuristic == "geodesic" and dims.size >= 2:
+                    boxes = plane_boxes(task.obstacles if cfg.cells.refine_regions else (), dims[:2],
                                         task.state_low, task.state_high, low, high)
                     self.heuristic = GeodesicHeuristic(geometric, low, high, boxes)
                 else:
@@ -625,6 +625,7 @@ class AbstractionAgent:
         return {"planner": self.config.planning.planner, "exact": one(self.plan), "bco": one(self.bco),
                 "bco_guided": one(getattr(self, "guided", None)), "active": one(active),
                 "tracking": tracking, "slice": self.config.planning.slice,
+                "heuristic": None if self.heuristic is None else type(self.heuristic).__name__,
                 "planning_cells_built": len(self.plan_complex.cells()),
                 "cells_built": len(self.complex.cells()) if hasattr(self.complex, "cells") else None}
 

@@ -74,8 +74,11 @@ class PlanningConfig:
                                         # footprints at the holding input) | "joint": all cells
     slice_width: float = 1e-3           # the slab's width, a fraction of the input range
     heuristic: str = "box"              # A* heuristic of the geometric cost: "geodesic" (obstacle-
-                                        # aware cost-to-go in the position plane) | "box" (distance
-                                        # to the target box)
+                                        # aware cost-to-go in the plane of the first two positions,
+                                        # with the other positions' distance to the target; the box
+                                        # distance where fewer than two coordinates are positions;
+                                        # report["plan"]["heuristic"] names the one used) | "box"
+                                        # (distance to the target box)
     candidates: str = "auto"            # moves of every planner: "auto" (facets for n_max = 1,
                                         # else flips) | "facets" | "flips"; multi-bit moves
                                         # certified free (CellLabels.segment_free)

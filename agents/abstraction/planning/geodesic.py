@@ -10,6 +10,12 @@ the polyline ends in the target box. So the length of the shortest obstacle-free
 cell's centre to the target box -- the *geodesic distance* V_X -- is a lower bound on the cell
 cost-to-go (admissible), and V_X(a) <= |a - b| + V_X(b) for every free segment (consistent).
 
+A cost measuring more coordinates (a heading beside x, y; the plane is the first two measured,
+the obstacles' boxes span the others): with the plane part V_X and the distance r of the other
+coordinates to the target box, h = sqrt(V_X^2 + r^2). It is still a lower bound, since a path's
+summed steps |(a_i, b_i)| are at least |(sum |a_i|, sum |b_i|)| (Minkowski), and still consistent,
+since both parts are (|(g + c, t + d)| <= |(g, t)| + |(c, d)|).
+
 Among polygonal obstacles in the plane that distance is exact on the *visibility graph*: the
 shortest path bends only at obstacle corners (Lozano-Perez & Wesley 1979). Here: box obstacles
 over the two coordinates; corners are Dijkstra-labelled with their distance to the target once
@@ -84,22 +90,27 @@ def plane_boxes(obstacles: Sequence[Any], dims: Sequence[int], state_low, state_
 
 
 class GeodesicHeuristic:
-    """V_X(cell): shortest obstacle-free distance from the cell's centre to the target box, in the
-    two coordinates the geometric cost measures (module doc: admissible and consistent).
+    """V_X(cell): shortest obstacle-free distance from the cell's centre to the target box in the
+    plane of the first two coordinates the geometric cost measures, combined with the distance of
+    the others to the target box (module doc: admissible and consistent).
 
-    ``cost``: a :class:`~.costs.GeometricCost` measuring exactly two coordinates; ``low``/``high``:
-    the target box in those coordinates; ``boxes``: obstacle boxes from :func:`plane_boxes`.
-    Values are cached per cell key. ``distance(p)`` evaluates a point.
+    ``cost``: a :class:`~.costs.GeometricCost` measuring at least two coordinates;
+    ``low``/``high``: the target box in those coordinates; ``boxes``: obstacle boxes over the plane
+    from :func:`plane_boxes`. Values are cached per cell key. ``distance(p)`` evaluates a point of
+    the measured coordinates.
     """
 
     def __init__(self, cost: Any, low: Sequence[float], high: Sequence[float], boxes: np.ndarray):
         dims = getattr(cost, "dims", None)
-        if dims is None or len(dims) != 2:
-            raise ValueError(f"GeodesicHeuristic needs a cost measuring 2 coordinates, got dims={dims!r}")
+        if dims is None or len(dims) < 2:
+            raise ValueError(f"GeodesicHeuristic needs a cost measuring >= 2 coordinates, got dims={dims!r}")
         self.cost = cost
-        self.low, self.high = np.asarray(low, float), np.asarray(high, float)
-        if self.low.shape != (2,) or self.high.shape != (2,) or np.any(self.low > self.high):
-            raise ValueError(f"target box must be 2 coordinates with low <= high, got {low!r}, {high!r}")
+        low, high = np.asarray(low, float), np.asarray(high, float)
+        if low.shape != (len(dims),) or high.shape != low.shape or np.any(low > high):
+            raise ValueError(f"target box must be {len(dims)} coordinates with low <= high, "
+                             f"got {low!r}, {high!r}")
+        self.low, self.high = low[:2], high[:2]
+        self.rest_low, self.rest_high = low[2:], high[2:]
         self.boxes = np.asarray(boxes, float).reshape(-1, 4)
         self._cache: dict[str, float] = {}
         corners = np.array([[b[i], b[j]] for b in self.boxes for i, j in ((0, 1), (2, 1), (0, 3), (2, 3))],
@@ -146,15 +157,20 @@ class GeodesicHeuristic:
         return value
 
     def distance(self, p: Sequence[float]) -> float:
-        """V_X at a point of the two coordinates (inf where no free path reaches the target)."""
-        p = np.asarray(p, float).reshape(1, 2)
-        best = float(self._direct(p)[0])
+        """h at a point of the measured coordinates: V_X of its first two (inf where no free path
+        reaches the target), with the others' distance to the target box (module doc)."""
+        p = np.asarray(p, float).ravel()
+        if p.size != 2 + self.rest_low.size:
+            raise ValueError(f"point must have {2 + self.rest_low.size} coordinates, got {p.size}")
+        plane, rest = p[None, :2], p[2:]
+        best = float(self._direct(plane)[0])
         if len(self.corners):
-            pts = np.repeat(p, len(self.corners), axis=0)
-            via = np.linalg.norm(self.corners - p, axis=1) + self.corner_value
+            pts = np.repeat(plane, len(self.corners), axis=0)
+            via = np.linalg.norm(self.corners - plane, axis=1) + self.corner_value
             via[_blocked(pts, self.corners, self.boxes)] = np.inf
             best = min(best, float(via.min()))
-        return best
+        r = rest - np.clip(rest, self.rest_low, self.rest_high)
+        return math.hypot(best, float(np.linalg.norm(r))) if r.size else best
 
     def __call__(self, cell: Any) -> float:
         v = self._cache.get(cell.key)
