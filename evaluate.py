@@ -52,10 +52,10 @@ import numpy as np  # noqa: E402
 from agents.results import (_append_rates, _closed_loop_error, _error_stats, _errors,  # noqa: E402,F401
                             _rates_rows, _step_rates, _write_table, summarise)
 
-PRESETS = ("quick", "default", "paper", "full")
+PRESETS = ("quick", "default", "paper", "full", "auto")
 AGENTS = ("abstraction", "sac", "td3", "ppo")
-DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5}
-DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2, "full": 2}
+DEFAULT_SEEDS = {"quick": 1, "default": 3, "paper": 3, "full": 5, "auto": 3}
+DEFAULT_EPISODES = {"quick": 1, "default": 2, "paper": 2, "full": 2, "auto": 2}
 DEFAULT_JOBS = max(1, os.cpu_count() or 1)
 BACKENDS = ("local", "dask")
 #: the source a unit's result depends on (hashed into its code version, agents/sweep.py)
@@ -73,7 +73,9 @@ def parse_args(argv=None):
     p.add_argument("--preset", default="default", choices=PRESETS,
                    help="agent sizes/training: 'quick' smoke test, 'default' measured-better "
                         "settings, 'paper' the paper's sizes and training, 'full' default for the "
-                        "abstraction agent and the long RL training budgets (default: default)")
+                        "abstraction agent and the long RL training budgets, 'auto' the "
+                        "abstraction agent configured from the task alone "
+                        "(agents/abstraction/auto.py; RL at their default budgets) (default: default)")
     p.add_argument("--seeds", type=int, default=None,
                    help="number of seeds 0..N-1; each seed learns its own agent "
                         f"(default: {DEFAULT_SEEDS})")
@@ -160,7 +162,8 @@ def parse_args(argv=None):
 
         for name in args.benchmarks:
             try:
-                preset(name, _agent_preset(args.preset), **args.agent_config)
+                preset(name, _agent_preset(args.preset), env_kwargs=args.env_kwargs,
+                       **args.agent_config)
             except (TypeError, ValueError) as err:
                 p.error(f"--agent-config {args.agent_config}: {err}")
     args.seeds = DEFAULT_SEEDS[args.preset] if args.seeds is None else args.seeds
@@ -174,7 +177,8 @@ def parse_args(argv=None):
         from agents.abstraction.config import PRESETS as AGENT_PRESETS
 
         agent_preset = "default" if args.preset == "full" else args.preset
-        missing = [b for b in args.benchmarks if agent_preset not in AGENT_PRESETS.get(b, {})]
+        missing = [b for b in args.benchmarks
+                   if agent_preset != "auto" and agent_preset not in AGENT_PRESETS.get(b, {})]
         if missing:
             p.error(f"no {agent_preset!r} agent preset for {missing} (the paper gives none for them); "
                     f"their presets: {', '.join(sorted(AGENT_PRESETS.get(missing[0], {})))}")
@@ -233,8 +237,8 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
     variants = variants or [("", {})]
     envs = [gymnasium.make(bench.env_id, **{**bench.env_kwargs, **kw}) for _, kw in variants]
     t0 = time.perf_counter()
-    agent = AbstractionAgent(envs[0], preset(benchmark, "default" if preset_name == "full" else preset_name,
-                                             **(overrides or {})))
+    agent = AbstractionAgent(envs[0], preset(benchmark, _agent_preset(preset_name),
+                                             env_kwargs=env_kwargs, **(overrides or {})))
     try:
         agent.learn(seed=seed)
     except ValueError as exc:        # e.g. a target inside an obstacle: a failure with its reason
@@ -281,8 +285,9 @@ def _variant(seeds_out, label):
 
 # --------------------------------------------------------------------------- units
 def _rl_budget(preset_name):
-    """The RL budget preset of an evaluate.py preset (the paper gives none for the baselines)."""
-    return "default" if preset_name == "paper" else preset_name
+    """The RL budget preset of an evaluate.py preset (the paper gives none for the baselines, the
+    automatic configuration is the abstraction agent's)."""
+    return "default" if preset_name in ("paper", "auto") else preset_name
 
 
 def _agent_preset(preset_name):
@@ -333,7 +338,8 @@ def sweep_units(args):
                     overrides = dict(getattr(args, "agent_config", {}))
                     spec["variants"] = _abstraction_variants(name)
                     spec["overrides"] = overrides
-                    agent_config = json.loads(preset(name, _agent_preset(args.preset), **overrides).to_json())
+                    agent_config = json.loads(preset(name, _agent_preset(args.preset),
+                                                     env_kwargs=args.env_kwargs, **overrides).to_json())
                     artefacts = out / name / "agent_seed0" if seed == 0 else None
                 else:
                     from agents.baselines import BaselineConfig, baseline_config

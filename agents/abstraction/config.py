@@ -312,9 +312,16 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
 }
 
 
-def preset(benchmark: str, name: str = "default", **overrides) -> AgentConfig:
+def preset(benchmark: str, name: str = "default", env_kwargs: dict | None = None,
+           **overrides) -> AgentConfig:
     """The agent configuration of ``benchmark`` under preset ``name``, with ``overrides`` (flat
-    names or sections, see :meth:`AgentConfig.replace`)."""
+    names or sections, see :meth:`AgentConfig.replace`). ``name="auto"``: the automatic
+    configuration (``agents.abstraction.auto``) of the benchmark's task, its env made with
+    ``env_kwargs`` over the suite's; any benchmark of ``agents.suite.BENCHMARKS``."""
+    if name == "auto":
+        from .auto import auto_config
+
+        return auto_config(benchmark_task(benchmark, env_kwargs), **overrides)
     if benchmark not in PRESETS:
         raise ValueError(f"no agent presets for benchmark {benchmark!r}; known: {sorted(PRESETS)}")
     if name not in PRESETS[benchmark]:
@@ -322,5 +329,21 @@ def preset(benchmark: str, name: str = "default", **overrides) -> AgentConfig:
     return PRESETS[benchmark][name].replace(**overrides)
 
 
+def benchmark_task(benchmark: str, env_kwargs: dict | None = None):
+    """The task of the suite's ``benchmark`` (``agents.suite``), its env made with ``env_kwargs``
+    over the suite's own."""
+    import gymnasium
+
+    import na_envs  # noqa: F401  (registers the environments)
+    from agents.suite import get_benchmark
+
+    bench = get_benchmark(benchmark)
+    env = gymnasium.make(bench.env_id, **{**bench.env_kwargs, **(env_kwargs or {})})
+    try:
+        return env.unwrapped.task
+    finally:
+        env.close()
+
+
 __all__ = ["AgentConfig", "DataConfig", "ModelConfig", "ErrorBoundConfig", "CellsConfig",
-           "PlanningConfig", "ControlConfig", "TrajectoryConfig", "PRESETS", "preset", "FLAT_NAMES"]
+           "PlanningConfig", "ControlConfig", "TrajectoryConfig", "PRESETS", "preset", "benchmark_task", "FLAT_NAMES"]

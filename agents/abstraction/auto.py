@@ -1,0 +1,96 @@
+"""The automatic configuration: an ``AgentConfig`` chosen from the task alone, for a system that
+has no tuned preset (``preset(benchmark, "auto")``, ``auto_config(env.unwrapped.task)``).
+
+Every choice is a rule on what the task declares -- its dimensions, the target box against the
+domain, the obstacles -- and ``auto_choices(task)`` returns each one with its rule in words. The
+rules:
+
+* **Data and model.** Uniform samples of D = X x U (an env whose state cannot be set explores
+  instead, ``DataConfig.source``): 400 per dimension of D, between 1000 and 8000. One hidden
+  layer of 8 neurons per dimension of D, between 16 and 64, predicting the increment x+ - x
+  (``target="delta"``), the default training (full batch, 3000 epochs, cosine decay).
+* **Weights.** A state coordinate the target restricts (its box narrower than 90 % of the
+  domain's range there) weighs 1 in Q, one it leaves free 0.01 (a heading the target does not
+  fix); R and the minimax game's weights are the MPC's, as in ``ControlConfig``.
+* **Tracking.** With obstacles: the exact planner (A* over the input slice with the geodesic
+  heuristic) and the pursuit point along its free regions (``tracking="waypoints"``). Without:
+  no cell path, the tube-MPC tracks the target (``tracking="target"``).
+* **Tube scheme.** Re-solved from the measured state at every step (``reinit="always"``) over 20
+  steps, the domain walls and obstacle faces tightened by the one-step error bound
+  (``tighten="safety"``), obstacle faces guarding every QP: the scheme that needs no relation
+  between the error bound and the input authority (README, "What is and is not guaranteed":
+  each step's first move is certified, the plan beyond it is not).
+
+What the rules cannot see, and a tuned preset adds: long optimised nominals for tasks that need a
+non-monotone route (energy pumping, backing up: the swing-up's and parking's ``tracking=
+"trajectory"``), and the sound multi-step tube (the vehicle's ``tighten="tube"``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import AgentConfig
+
+#: samples per dimension of D = X x U, and their bounds
+SAMPLES_PER_DIM, SAMPLES_MIN, SAMPLES_MAX = 400, 1000, 8000
+#: hidden neurons per dimension of D, and their bounds
+NEURONS_PER_DIM, NEURONS_MIN, NEURONS_MAX = 8, 16, 64
+#: a target box narrower than this fraction of the domain's range restricts the coordinate
+RESTRICTS = 0.9
+#: Q weight of a coordinate the target leaves free
+FREE_WEIGHT = 0.01
+
+
+def auto_choices(task) -> dict:
+    """{choice: {"value": ..., "rule": words}} for ``task`` (module docstring)."""
+    n, m = int(task.n_state), int(task.n_action)
+    d = n + m
+    samples = int(np.clip(SAMPLES_PER_DIM * d, SAMPLES_MIN, SAMPLES_MAX))
+    width = int(np.clip(NEURONS_PER_DIM * d, NEURONS_MIN, NEURONS_MAX))
+    span = np.asarray(task.state_high, float) - np.asarray(task.state_low, float)
+    target = task.target
+    if hasattr(target, "low") and hasattr(target, "high"):
+        lo = np.maximum(np.asarray(target.low, float), task.state_low)
+        hi = np.minimum(np.asarray(target.high, float), task.state_high)
+        restricted = (hi - lo) < RESTRICTS * span
+    else:                           # a polytope target: every coordinate counts
+        restricted = np.ones(n, bool)
+    q = tuple(float(w) for w in np.where(restricted, 1.0, FREE_WEIGHT))
+    obstacles = len(task.obstacles) > 0
+    return {
+        "samples": {"value": samples, "rule": f"{SAMPLES_PER_DIM} per dimension of D ({d}), "
+                                              f"within [{SAMPLES_MIN}, {SAMPLES_MAX}]"},
+        "hidden": {"value": (width,), "rule": f"one layer of {NEURONS_PER_DIM} neurons per dimension "
+                                              f"of D, within [{NEURONS_MIN}, {NEURONS_MAX}]"},
+        "target": {"value": "delta", "rule": "the increment x+ - x"},
+        "q_weights": {"value": q, "rule": f"1 where the target restricts the coordinate (narrower "
+                                          f"than {RESTRICTS:.0%} of the domain), {FREE_WEIGHT} "
+                                          f"where it leaves it free"},
+        "tracking": {"value": "waypoints" if obstacles else "target",
+                     "rule": f"{len(task.obstacles)} obstacle(s): " + (
+                         "the pursuit point along the exact plan" if obstacles
+                         else "the tube-MPC tracks the target, no cell path")},
+        "planner": {"value": "exact" if obstacles else "none",
+                    "rule": "A* over the input slice, geodesic heuristic" if obstacles
+                    else "no obstacles: no cell path"},
+        "scheme": {"value": "reinit=always, tighten=safety, horizon 20",
+                   "rule": "re-solved from the measured state every step, domain walls and "
+                           "obstacle faces tightened by the one-step bound"},
+    }
+
+
+def auto_config(task, **overrides) -> AgentConfig:
+    """The automatic ``AgentConfig`` of ``task`` (module docstring), with ``overrides`` (flat
+    names or sections, :meth:`AgentConfig.replace`)."""
+    c = auto_choices(task)
+    config = AgentConfig().replace(
+        samples=c["samples"]["value"], hidden=c["hidden"]["value"], target=c["target"]["value"],
+        q_weights=c["q_weights"]["value"], tracking=c["tracking"]["value"],
+        planner=c["planner"]["value"], horizon=20, reinit="always", tighten="safety",
+        guard_obstacles=True)
+    if c["planner"]["value"] == "exact":
+        config = config.replace(planning={"slice": "input", "heuristic": "geodesic"})
+    return config.replace(**overrides)
+
+
+__all__ = ["auto_choices", "auto_config"]
