@@ -1,0 +1,63 @@
+"""The automatic configuration (agents/abstraction/auto.py): its rules on tasks, its wiring into
+``preset`` and ``evaluate.py``, and a foreign env it controls without tuning."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import evaluate
+import na_envs
+from agents.abstraction.agent import AbstractionAgent
+from agents.abstraction.auto import auto_choices, auto_config
+from agents.abstraction.config import benchmark_task, preset
+from agents.evaluation import initial_states, run_episode
+from na_envs.base import build_task
+
+
+def test_vehicle_task_gets_the_plan_and_a_free_heading():
+    cfg = preset("vehicle", "auto")
+    assert cfg.planning.planner == "exact" and cfg.control.tracking == "waypoints"
+    assert cfg.planning.slice == "input" and cfg.planning.heuristic == "geodesic"
+    assert cfg.control.q_weights == (1.0, 1.0, 0.01)     # the target box spans every heading
+    assert cfg.data.samples == 2000 and cfg.model.hidden == (40,)   # 5 dimensions of D
+    assert (cfg.control.reinit, cfg.control.tighten) == ("always", "safety")
+
+
+def test_env_kwargs_reach_the_rules():
+    """Without obstacles no cell path is planned: the tube-MPC tracks the target."""
+    cfg = preset("vehicle", "auto", env_kwargs={"obstacles": []})
+    assert cfg.planning.planner == "none" and cfg.control.tracking == "target"
+    assert preset("vehicle", "auto", horizon=7).control.horizon == 7
+
+
+def test_sizes_are_clipped_to_their_bounds():
+    big = build_task("big", state_low=-np.ones(12), state_high=np.ones(12), action_low=-np.ones(4),
+                     action_high=np.ones(4), dt=0.1, initial_state=np.zeros(12),
+                     target=(-0.1 * np.ones(12), 0.1 * np.ones(12)))
+    c = auto_choices(big)
+    assert c["samples"]["value"] == 6400 and c["hidden"]["value"] == (64,)
+    small = build_task("small", state_low=[-1.0], state_high=[1.0], action_low=[-1.0],
+                       action_high=[1.0], dt=0.1, initial_state=[0.5], target=([-0.1], [0.1]))
+    c = auto_choices(small)
+    assert c["samples"]["value"] == 1000 and c["hidden"]["value"] == (16,)
+    assert all(isinstance(v["rule"], str) and v["rule"] for v in c.values())
+
+
+def test_evaluate_takes_the_auto_preset_for_every_benchmark():
+    args = evaluate.parse_args(["--preset", "auto", "--benchmark", "swingup,parking", "--seeds", "1"])
+    assert args.preset == "auto" and args.seeds == 1
+    assert evaluate._rl_budget("auto") == "default"
+    with pytest.raises(ValueError, match="unknown agent config key"):
+        auto_config(benchmark_task("pendulum"), no_such_key=1)
+
+
+def test_auto_holds_a_foreign_pendulum_upright():
+    """Gymnasium's Pendulum-v1 (not a benchmark, no preset): reach and hold upright from tilts
+    up to 0.3 rad, with no violation."""
+    env = na_envs.wrap(gymnasium.make("Pendulum-v1", max_episode_steps=100), dict(
+        state_low=[-1.0, -4.0], state_high=[1.0, 4.0], target=([-0.1, -0.5], [0.1, 0.5]),
+        initial_box=([-0.3, -0.3], [0.3, 0.3])))
+    agent = AbstractionAgent(env, auto_config(env.unwrapped.task)).learn(seed=0)
+    records = [run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach_and_hold")
+               for i, x0 in enumerate(initial_states(env, 5, seed=0))]
+    assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)
