@@ -9,10 +9,12 @@ Task (state [cart x, pole angle, cart speed, pole speed], input the cart force c
            centre, held to the end (success "reach_and_hold");
   initial  angle 0.1 rad at rest at x = 0, then starts uniform in |x|, |angle|, |x_dot|,
            |angle_dot| <= 0.1.
-Agent: ``preset("pendulum", "default")`` with the 4-state weights (q_weights and gain_q left
-to their defaults: ones over the ranges) and ``--samples`` uniform reset-to-state transitions
-(``--explore``: learnt on a wrap without set_state, so from exploration of the env's own
-resets; the episodes start from the same set states either way).
+Agent: ``--config auto`` (the default) the automatic configuration of the task
+(``agents.abstraction.auto``: 2000 samples, 40 neurons); ``--config pendulum``
+``preset("pendulum", "default")`` with the 4-state weights (q_weights and gain_q left to their
+defaults: ones over the ranges) and ``--samples`` (default 3000). Uniform reset-to-state
+transitions (``--explore``: learnt on a wrap without set_state, so from exploration of the env's
+own resets; the episodes start from the same set states either way).
 
     python benchmarks/wrapped_inverted_pendulum.py --seed 0 --episodes 5 --steps 100
 """
@@ -27,6 +29,7 @@ import numpy as np
 
 import na_envs
 from agents.abstraction.agent import AbstractionAgent
+from agents.abstraction.auto import auto_config
 from agents.abstraction.config import preset
 from agents.evaluation import initial_states, run_episode
 from agents.results import _step_rates
@@ -41,7 +44,9 @@ TASK = dict(state_low=[-1.0, -0.2, -3.0, -5.0], state_high=[1.0, 0.2, 3.0, 5.0],
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--samples", type=int, default=3000)
+    ap.add_argument("--config", choices=("auto", "pendulum"), default="auto")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="uniform samples (default: auto's choice; 3000 with --config pendulum)")
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--explore", action="store_true", help="explore from the env's resets")
@@ -52,7 +57,11 @@ def main() -> None:
                             TASK, **kwargs)
 
     env = make()            # episodes start from set states, the same for both kinds of data
-    cfg = preset("pendulum", "default", samples=args.samples, q_weights=(), gain_q=())
+    if args.config == "auto":
+        cfg = auto_config(env.unwrapped.task,
+                          **({} if args.samples is None else {"samples": args.samples}))
+    else:
+        cfg = preset("pendulum", "default", samples=args.samples or 3000, q_weights=(), gain_q=())
     t = time.perf_counter()
     agent = AbstractionAgent(make(set_state=False) if args.explore else env, cfg).learn(seed=args.seed)
     learn_s = time.perf_counter() - t
@@ -61,7 +70,7 @@ def main() -> None:
                for i, x0 in enumerate(initial_states(env, args.episodes, args.seed))]
     rates = _step_rates([r.agent_log for r in records])
     out = {
-        "data": agent.report["data"]["source"], "samples": agent.samples, "learn_s": round(learn_s, 1),
+        "config": args.config, "data": agent.report["data"]["source"], "samples": agent.samples, "learn_s": round(learn_s, 1),
         "epsilon": np.round(agent.epsilon, 4).tolist(),
         "sparse_fraction": agent.report["data"]["coverage"]["grid"]["sparse_fraction"],
         "certifiable": agent.report["diagnosis"]["certifiable"],

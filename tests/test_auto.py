@@ -18,7 +18,8 @@ def test_vehicle_task_gets_the_plan_and_a_free_heading():
     cfg = preset("vehicle", "auto")
     assert cfg.planning.planner == "exact" and cfg.control.tracking == "waypoints"
     assert cfg.planning.slice == "input" and cfg.planning.heuristic == "geodesic"
-    assert cfg.control.q_weights == (1.0, 1.0, 0.01)     # the target box spans every heading
+    q = cfg.control.q_weights                           # the target box spans every heading
+    assert q[0] == pytest.approx(1.0) and q[1] == pytest.approx(1.0) and q[2] < 0.02
     assert cfg.data.samples == 2000 and cfg.model.hidden == (40,)   # 5 dimensions of D
     assert (cfg.control.reinit, cfg.control.tighten) == ("always", "safety")
 
@@ -28,6 +29,17 @@ def test_env_kwargs_reach_the_rules():
     cfg = preset("vehicle", "auto", env_kwargs={"obstacles": []})
     assert cfg.planning.planner == "none" and cfg.control.tracking == "target"
     assert preset("vehicle", "auto", horizon=7).control.horizon == 7
+
+
+def test_weights_measure_the_distance_in_target_widths():
+    task = build_task("w", state_low=[-1.0, -10.0, -1.0], state_high=[1.0, 10.0, 1.0],
+                      action_low=[-1.0], action_high=[1.0], dt=0.1, initial_state=[0.5, 0.0, 0.0],
+                      target=([-0.1, -1.0, -1.0], [0.1, 1.0, 1.0]))
+    q = auto_choices(task)["q_weights"]["value"]
+    # Q_jj = q_j / range_j^2 = 1 / width_j^2 up to one factor: widths 0.2, 2, 2 (the last free)
+    assert q == pytest.approx((1.0, 1.0, 0.01))
+    Q = np.asarray(q) / np.array([2.0, 20.0, 2.0]) ** 2
+    assert Q[0] / Q[1] == pytest.approx((2.0 / 0.2) ** 2)
 
 
 def test_sizes_are_clipped_to_their_bounds():

@@ -9,9 +9,11 @@ rules:
   instead, ``DataConfig.source``): 400 per dimension of D, between 1000 and 8000. One hidden
   layer of 8 neurons per dimension of D, between 16 and 64, predicting the increment x+ - x
   (``target="delta"``), the default training (full batch, 3000 epochs, cosine decay).
-* **Weights.** A state coordinate the target restricts (its box narrower than 90 % of the
-  domain's range there) weighs 1 in Q, one it leaves free 0.01 (a heading the target does not
-  fix); R and the minimax game's weights are the MPC's, as in ``ControlConfig``.
+* **Weights.** The stage cost measures the distance to the target in units of the target box's
+  width per coordinate: Q_jj = 1 / width_j^2 (``q_weights`` = (range_j / width_j)^2, scaled to a
+  largest weight of 1 and at least 0.01), so a coordinate the target leaves free (a heading)
+  weighs least, a narrow one most. R and the minimax game's weights are the MPC's, as in
+  ``ControlConfig``.
 * **Tracking.** With obstacles: the exact planner (A* over the input slice with the geodesic
   heuristic) and the pursuit point along its free regions (``tracking="waypoints"``). Without:
   no cell path, the tube-MPC tracks the target (``tracking="target"``).
@@ -35,10 +37,8 @@ from .config import AgentConfig
 SAMPLES_PER_DIM, SAMPLES_MIN, SAMPLES_MAX = 400, 1000, 8000
 #: hidden neurons per dimension of D, and their bounds
 NEURONS_PER_DIM, NEURONS_MIN, NEURONS_MAX = 8, 16, 64
-#: a target box narrower than this fraction of the domain's range restricts the coordinate
-RESTRICTS = 0.9
-#: Q weight of a coordinate the target leaves free
-FREE_WEIGHT = 0.01
+#: the least Q weight (relative to the largest)
+MIN_WEIGHT = 0.01
 
 
 def auto_choices(task) -> dict:
@@ -52,10 +52,10 @@ def auto_choices(task) -> dict:
     if hasattr(target, "low") and hasattr(target, "high"):
         lo = np.maximum(np.asarray(target.low, float), task.state_low)
         hi = np.minimum(np.asarray(target.high, float), task.state_high)
-        restricted = (hi - lo) < RESTRICTS * span
-    else:                           # a polytope target: every coordinate counts
-        restricted = np.ones(n, bool)
-    q = tuple(float(w) for w in np.where(restricted, 1.0, FREE_WEIGHT))
+        ratio = (span / np.maximum(hi - lo, 1e-12 * span)) ** 2
+        q = tuple(float(w) for w in np.maximum(ratio / ratio.max(), MIN_WEIGHT))
+    else:                           # a polytope target: every coordinate alike
+        q = (1.0,) * n
     obstacles = len(task.obstacles) > 0
     return {
         "samples": {"value": samples, "rule": f"{SAMPLES_PER_DIM} per dimension of D ({d}), "
@@ -63,9 +63,8 @@ def auto_choices(task) -> dict:
         "hidden": {"value": (width,), "rule": f"one layer of {NEURONS_PER_DIM} neurons per dimension "
                                               f"of D, within [{NEURONS_MIN}, {NEURONS_MAX}]"},
         "target": {"value": "delta", "rule": "the increment x+ - x"},
-        "q_weights": {"value": q, "rule": f"1 where the target restricts the coordinate (narrower "
-                                          f"than {RESTRICTS:.0%} of the domain), {FREE_WEIGHT} "
-                                          f"where it leaves it free"},
+        "q_weights": {"value": q, "rule": f"(range / target width)^2 per coordinate, the largest "
+                                          f"1, at least {MIN_WEIGHT}"},
         "tracking": {"value": "waypoints" if obstacles else "target",
                      "rule": f"{len(task.obstacles)} obstacle(s): " + (
                          "the pursuit point along the exact plan" if obstacles
