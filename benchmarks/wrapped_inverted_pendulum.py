@@ -50,6 +50,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--explore", action="store_true", help="explore from the env's resets")
+    ap.add_argument("--agent-config", type=json.loads, default={},
+                    help="overrides of the configuration (a JSON object, AgentConfig.replace)")
     args = ap.parse_args()
 
     def make(**kwargs):
@@ -62,6 +64,7 @@ def main() -> None:
                           **({} if args.samples is None else {"samples": args.samples}))
     else:
         cfg = preset("pendulum", "default", samples=args.samples or 3000, q_weights=(), gain_q=())
+    cfg = cfg.replace(**args.agent_config)
     t = time.perf_counter()
     agent = AbstractionAgent(make(set_state=False) if args.explore else env, cfg).learn(seed=args.seed)
     learn_s = time.perf_counter() - t

@@ -21,7 +21,7 @@ def test_vehicle_task_gets_the_plan_and_a_free_heading():
     q = cfg.control.q_weights                           # the target box spans every heading
     assert q[0] == pytest.approx(1.0) and q[1] == pytest.approx(1.0) and q[2] < 0.02
     assert cfg.data.samples == 2000 and cfg.model.hidden == (40,)   # 5 dimensions of D
-    assert (cfg.control.reinit, cfg.control.tighten) == ("always", "safety")
+    assert (cfg.control.reinit, cfg.control.tighten, cfg.control.tube) == ("always", "safety", "one_step")
 
 
 def test_env_kwargs_reach_the_rules():
@@ -63,6 +63,14 @@ def test_evaluate_takes_the_auto_preset_for_every_benchmark():
         auto_config(benchmark_task("pendulum"), no_such_key=1)
 
 
+def test_one_step_tube_needs_a_nominal_re_solved_every_step():
+    env = gymnasium.make("na_envs/InvertedPendulum-v0")
+    with pytest.raises(ValueError, match="reinit='always'"):
+        AbstractionAgent(env, preset("pendulum", "quick", tube="one_step"))
+    with pytest.raises(ValueError, match="unknown control.tube"):
+        AbstractionAgent(env, preset("pendulum", "quick", reinit="always", tube="fixed"))
+
+
 def test_auto_holds_a_foreign_pendulum_upright():
     """Gymnasium's Pendulum-v1 (not a benchmark, no preset): reach and hold upright from tilts
     up to 0.3 rad, with no violation."""
@@ -70,6 +78,7 @@ def test_auto_holds_a_foreign_pendulum_upright():
         state_low=[-1.0, -4.0], state_high=[1.0, 4.0], target=([-0.1, -0.5], [0.1, 0.5]),
         initial_box=([-0.3, -0.3], [0.3, 0.3])))
     agent = AbstractionAgent(env, auto_config(env.unwrapped.task)).learn(seed=0)
+    assert agent.mpc.tube == "one_step"
     records = [run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach_and_hold")
                for i, x0 in enumerate(initial_states(env, 5, seed=0))]
     assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)

@@ -148,6 +148,12 @@ class AbstractionAgent:
                              f"{pl.waypoint_clearance!r}, {pl.waypoint_reach!r}")
         if cfg.planning.heuristic not in ("geodesic", "box"):
             raise ValueError(f"unknown planning heuristic {cfg.planning.heuristic!r}; expected 'geodesic' or 'box'")
+        if cfg.control.tube not in ("stagewise", "one_step"):
+            raise ValueError(f"unknown control.tube {cfg.control.tube!r}; expected 'stagewise' or 'one_step'")
+        if cfg.control.tube == "one_step" and cfg.control.reinit != "always":
+            raise ValueError("control.tube='one_step' certifies the next step of a nominal re-solved "
+                             "from the measured state: it needs reinit='always', got "
+                             f"{cfg.control.reinit!r}")
         if cfg.planning.planner == "none" and cfg.control.tracking == "waypoints":
             raise ValueError("tracking='waypoints' follows the plan's free regions: it needs "
                              "planner 'exact', 'bco' or 'bco_guided', not 'none'")
@@ -482,7 +488,7 @@ class AbstractionAgent:
                            w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
-                           solver=ctl.qp_solver, deviation=self._deviation())
+                           solver=ctl.qp_solver, deviation=self._deviation(), tube=ctl.tube)
         # best effort: the domain and obstacle guards kept with the largest one-step margin
         # (W, W/2, W/4, none) that the model can meet; cell rows dropped (HybridController,
         # "Fallback")

@@ -18,10 +18,14 @@ rules:
   heuristic) and the pursuit point along its free regions (``tracking="waypoints"``). Without:
   no cell path, the tube-MPC tracks the target (``tracking="target"``).
 * **Tube scheme.** Re-solved from the measured state at every step (``reinit="always"``) over 20
-  steps, the domain walls and obstacle faces tightened by the one-step error bound
-  (``tighten="safety"``), obstacle faces guarding every QP: the scheme that needs no relation
-  between the error bound and the input authority (README, "What is and is not guaranteed":
-  each step's first move is certified, the plan beyond it is not).
+  steps, the domain walls and obstacle faces tightened by the one-step error bound W at every
+  step of the horizon (``tighten="safety"``, ``tube="one_step"``), obstacle faces guarding every
+  QP. What it certifies is the applied step: the next real state lies within W of the nominal's
+  first prediction, inside the tightened domain (README, "What is and is not guaranteed"); the
+  plan beyond it is not certified. With the neuron facets untightened a stage-wise tube would not
+  be sound beyond that step either (the real pair may leave the nominal's cells), and it empties
+  the domain over the horizon where W is large against the input authority (Gymnasium's
+  ``InvertedPendulum-v5``: 0/5 held with it, 5/5 with the one-step margin).
 
 What the rules cannot see, and a tuned preset adds: long optimised nominals for tasks that need a
 non-monotone route (energy pumping, backing up: the swing-up's and parking's ``tracking=
@@ -72,7 +76,7 @@ def auto_choices(task) -> dict:
         "planner": {"value": "exact" if obstacles else "none",
                     "rule": "A* over the input slice, geodesic heuristic" if obstacles
                     else "no obstacles: no cell path"},
-        "scheme": {"value": "reinit=always, tighten=safety, horizon 20",
+        "scheme": {"value": "reinit=always, tighten=safety, tube=one_step, horizon 20",
                    "rule": "re-solved from the measured state every step, domain walls and "
                            "obstacle faces tightened by the one-step bound"},
     }
@@ -86,7 +90,7 @@ def auto_config(task, **overrides) -> AgentConfig:
         samples=c["samples"]["value"], hidden=c["hidden"]["value"], target=c["target"]["value"],
         q_weights=c["q_weights"]["value"], tracking=c["tracking"]["value"],
         planner=c["planner"]["value"], horizon=20, reinit="always", tighten="safety",
-        guard_obstacles=True)
+        tube="one_step", guard_obstacles=True)
     if c["planner"]["value"] == "exact":
         config = config.replace(planning={"slice": "input", "heuristic": "geodesic"})
     return config.replace(**overrides)

@@ -113,6 +113,9 @@ class ControlConfig:
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
                                         # "trajectory" (agents.abstraction.control.trajectory)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
+    tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
+                                        # "one_step" E_i = W (reinit="always": certifies the next
+                                        # step only; control/tube_mpc.py)
     tighten: str = "all"                # tube tightening: "all" | "safety" | "tube" (control.safety)
                                         # (agents.abstraction.control.safety)
     guard_obstacles: bool = True        # keep the bordering obstacle faces in every QP
