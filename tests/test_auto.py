@@ -69,6 +69,8 @@ def test_one_step_tube_needs_a_nominal_re_solved_every_step():
         AbstractionAgent(env, preset("pendulum", "quick", tube="one_step"))
     with pytest.raises(ValueError, match="unknown control.tube"):
         AbstractionAgent(env, preset("pendulum", "quick", reinit="always", tube="fixed"))
+    with pytest.raises(ValueError, match="unknown control.terminal_cost"):
+        AbstractionAgent(env, preset("pendulum", "quick", terminal_cost="dare"))
 
 
 def test_auto_holds_a_foreign_pendulum_upright():
@@ -79,6 +81,13 @@ def test_auto_holds_a_foreign_pendulum_upright():
         initial_box=([-0.3, -0.3], [0.3, 0.3])))
     agent = AbstractionAgent(env, auto_config(env.unwrapped.task)).learn(seed=0)
     assert agent.mpc.tube == "one_step"
+    # the terminal cost is the target cell's LQR cost-to-go: P solves that cell's DARE
+    cell = agent.complex.locate(np.r_[agent.x_goal, agent.u_ref])
+    A, B, Q, R, P = cell.A, cell.B, agent.Q, agent.R, agent.mpc.P
+    dare = A.T @ P @ A - P - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q
+    assert np.abs(dare).max() < 1e-8 * np.abs(P).max()
+    assert agent.report["terminal_cost"].startswith("LQR cost-to-go")
+    assert not np.allclose(P, 10 * Q)
     records = [run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach_and_hold")
                for i, x0 in enumerate(initial_states(env, 5, seed=0))]
     assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)

@@ -65,6 +65,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import lsq_linear
+from scipy.linalg import solve_discrete_are
 
 from .config import AgentConfig
 from .data import as_transitions, coverage
@@ -148,6 +149,9 @@ class AbstractionAgent:
                              f"{pl.waypoint_clearance!r}, {pl.waypoint_reach!r}")
         if cfg.planning.heuristic not in ("geodesic", "box"):
             raise ValueError(f"unknown planning heuristic {cfg.planning.heuristic!r}; expected 'geodesic' or 'box'")
+        if cfg.control.terminal_cost not in ("scaled", "lqr"):
+            raise ValueError(f"unknown control.terminal_cost {cfg.control.terminal_cost!r}; "
+                             "expected 'scaled' or 'lqr'")
         if cfg.control.tube not in ("stagewise", "one_step"):
             raise ValueError(f"unknown control.tube {cfg.control.tube!r}; expected 'stagewise' or 'one_step'")
         if cfg.control.tube == "one_step" and cfg.control.reinit != "always":
@@ -244,6 +248,7 @@ class AbstractionAgent:
             + (" + disturbance bound" if disturbance.any() else ""),
             "disturbance_bound": disturbance.tolist(),
             "u_ref": self.u_ref.tolist(), "u_ref_residual": self.u_ref_residual,
+            "terminal_cost": self._terminal_note,
             "timing": timing, "plan": self._plan_summary(),
             "trajectory": self._trajectory_summary(), "seed": self.seed,
             "error_bound": self._error_bound_statement(len(val), len(tr), source),
@@ -485,7 +490,7 @@ class AbstractionAgent:
                                                guard=ctl.guard_obstacles)
         self.mpc = TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
                            x_high=task.state_high, u_low=task.action_low, u_high=task.action_high,
-                           w_bound=self.epsilon, gain=gain, P=ctl.terminal_factor * self.Q,
+                           w_bound=self.epsilon, gain=gain, P=self._terminal_weight(),
                            tighten_rows=self.safety.tighten_rows,
                            tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
                            solver=ctl.qp_solver, deviation=self._deviation(), tube=ctl.tube)
@@ -495,7 +500,7 @@ class AbstractionAgent:
         best_effort = [TubeMPC(self.Q, self.R, horizon=ctl.horizon, x_low=task.state_low,
                                x_high=task.state_high, u_low=task.action_low,
                                u_high=task.action_high, w_bound=w, gain=gain,
-                               P=ctl.terminal_factor * self.Q, tighten_inputs=False, tube="one_step",
+                               P=self.mpc.P, tighten_inputs=False, tube="one_step",
                                guards=self.safety.guard_fn, solver=ctl.qp_solver)
                        for w in (f * self.epsilon for f in BEST_EFFORT_MARGINS)] \
             if ctl.best_effort else None
@@ -521,6 +526,29 @@ class AbstractionAgent:
             self.cost = CachedCost(TransitionQPCost(self.mpc, self.u_ref))
         else:
             raise ValueError(f"unknown edge_cost {cfg.planning.edge_cost!r}; expected 'geometric' or 'qp'")
+
+    def _terminal_weight(self) -> np.ndarray:
+        """P of the MPC's terminal cost: ``control.terminal_cost="scaled"`` terminal_factor x Q;
+        "lqr" the infinite-horizon LQR cost-to-go of the target cell, P = DARE(A, B, Q, R) of the
+        affine map of the cell at (x_goal, u_ref), so that a short horizon still sees the slow
+        modes (a cart drifting while its pole is held). Where that cell is not found or its DARE
+        has no stabilising solution, the scaled weight, and ``report["terminal_cost"]`` says so."""
+        ctl = self.config.control
+        scaled = ctl.terminal_factor * self.Q
+        if ctl.terminal_cost == "scaled":
+            self._terminal_note = "terminal_factor x Q"
+            return scaled
+        cell = self.complex.locate(np.r_[self.x_goal, self.u_ref])
+        if cell is None:
+            self._terminal_note = "terminal_factor x Q: no cell at (x_goal, u_ref)"
+            return scaled
+        try:
+            P = solve_discrete_are(cell.A, cell.B, self.Q, self.R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            self._terminal_note = f"terminal_factor x Q: the target cell's DARE failed ({exc})"
+            return scaled
+        self._terminal_note = f"LQR cost-to-go of cell {cell.key}"
+        return 0.5 * (P + P.T)
 
     def _deviation(self) -> NetworkDeviation | None:
         """The network-deviation bound of the sound tube (``tighten="tube"``), one per agent."""

@@ -25,7 +25,11 @@ rules:
   plan beyond it is not certified. With the neuron facets untightened a stage-wise tube would not
   be sound beyond that step either (the real pair may leave the nominal's cells), and it empties
   the domain over the horizon where W is large against the input authority (Gymnasium's
-  ``InvertedPendulum-v5``: 0/5 held with it, 5/5 with the one-step margin).
+  ``InvertedPendulum-v5``: 0/5 held with it, 5/5 with the one-step margin). The terminal cost
+  is the target cell's infinite-horizon LQR cost-to-go (``terminal_cost="lqr"``; 10 x Q where the
+  cell's (A, B) has none, a car at rest): 20 steps are 0.2 s on a 100 Hz cart-pole, too short to
+  see the cart drift while the pole is held, unless the terminal cost prices it (dm_control
+  ``cartpole`` ``balance``: 0/2 held with 10 x Q, 2/2 with the LQR cost-to-go).
 
 What the rules cannot see, and a tuned preset adds: long optimised nominals for tasks that need a
 non-monotone route (energy pumping, backing up: the swing-up's and parking's ``tracking=
@@ -76,9 +80,11 @@ def auto_choices(task) -> dict:
         "planner": {"value": "exact" if obstacles else "none",
                     "rule": "A* over the input slice, geodesic heuristic" if obstacles
                     else "no obstacles: no cell path"},
-        "scheme": {"value": "reinit=always, tighten=safety, tube=one_step, horizon 20",
+        "scheme": {"value": "reinit=always, tighten=safety, tube=one_step, horizon 20, "
+                            "terminal_cost=lqr",
                    "rule": "re-solved from the measured state every step, domain walls and "
-                           "obstacle faces tightened by the one-step bound"},
+                           "obstacle faces tightened by the one-step bound; the target cell's "
+                           "LQR cost-to-go as the terminal cost"},
     }
 
 
@@ -90,7 +96,7 @@ def auto_config(task, **overrides) -> AgentConfig:
         samples=c["samples"]["value"], hidden=c["hidden"]["value"], target=c["target"]["value"],
         q_weights=c["q_weights"]["value"], tracking=c["tracking"]["value"],
         planner=c["planner"]["value"], horizon=20, reinit="always", tighten="safety",
-        tube="one_step", guard_obstacles=True)
+        tube="one_step", terminal_cost="lqr", guard_obstacles=True)
     if c["planner"]["value"] == "exact":
         config = config.replace(planning={"slice": "input", "heuristic": "geodesic"})
     return config.replace(**overrides)

@@ -106,6 +106,8 @@ class ControlConfig:
     r_weights: tuple = ()               # per input dim, relative to (input range)^2; () -> ones
     input_weight_scale: float = 1e-2    # R = input_weight_scale x diag(r_weights / range^2)
     terminal_factor: float = 10.0       # P = terminal_factor x Q
+    terminal_cost: str = "scaled"       # "scaled" (P above) | "lqr" (the target cell's infinite-
+                                        # horizon LQR cost-to-go, agent._terminal_weight)
     gain_q: tuple = ()                  # minimax Q (35); () -> Q of the MPC
     gain_r: tuple = ()                  # minimax R (35); () -> R of the MPC
     alpha: float = 0.9                  # discount of the game (35)
