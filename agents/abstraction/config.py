@@ -234,8 +234,8 @@ _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=15, reinit="always",
                         gain_r=(0.25, 0.25))
 # Plans over the input slice with the geodesic heuristic (README, "Planning on obstacle fields"):
 # over all joint cells A* exhausts its budget at 16 boxes, and a re-plan during an episode costs a
-# whole search.
-_VEHICLE_PLANNING = dict(slice="input", heuristic="geodesic")
+# whole search. The paper's BCO (Alg. 1) and guided BCO plan beside A* for the table (compare).
+_VEHICLE_PLANNING = dict(slice="input", heuristic="geodesic", compare=True)
 # The leg's one-step velocity error (W) is of the order of what the torque limits can change in a
 # step (about 0.01-0.03 m/s): as for the vehicle, the nominal restarts at the measured state every
 # step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
