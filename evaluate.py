@@ -180,8 +180,9 @@ def parse_args(argv=None):
         missing = [b for b in args.benchmarks
                    if agent_preset != "auto" and agent_preset not in AGENT_PRESETS.get(b, {})]
         if missing:
+            known = sorted(AGENT_PRESETS.get(missing[0], {})) + ["auto"]
             p.error(f"no {agent_preset!r} agent preset for {missing} (the paper gives none for them); "
-                    f"their presets: {', '.join(sorted(AGENT_PRESETS.get(missing[0], {})))}")
+                    f"their presets: {', '.join(known)} (auto: configured from the task alone)")
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
     if args.episodes < 1:

@@ -59,6 +59,20 @@ BENCHMARKS = {
         "swingup", "na_envs/Swingup-v0",
         {"initial_box": ((-0.1, -0.1), (0.1, 0.1))}, "reach_and_hold", {},
         "dm_control pendulum swing-up (torque 20 % of gravity's): reach upright and hold"),
+    # other simulators' envs through na_envs.wrap (na_envs.foreign): no tuned preset, so
+    # evaluate.py runs them with --preset auto
+    "wrapped_pendulum": Benchmark(
+        "wrapped_pendulum", "na_envs/WrappedPendulum-v0", {}, "reach_and_hold", {},
+        "Gymnasium Pendulum-v1: hold upright from tilts up to 0.3 rad"),
+    "wrapped_inverted_pendulum": Benchmark(
+        "wrapped_inverted_pendulum", "na_envs/WrappedInvertedPendulum-v0", {}, "reach_and_hold", {},
+        "Gymnasium MuJoCo InvertedPendulum-v5: balance the pole near the rail's centre"),
+    "point_mass": Benchmark(
+        "point_mass", "na_envs/PointMass-v0", {}, "reach_and_hold", {},
+        "dm_control point_mass easy: reach the centre and stay"),
+    "cartpole_balance": Benchmark(
+        "cartpole_balance", "na_envs/CartpoleBalance-v0", {}, "reach_and_hold", {},
+        "dm_control cartpole balance: hold the pole upright, the cart near the centre"),
 }
 
 #: evaluate.py's "all": the paper's benchmarks (the others are opt-in by name)

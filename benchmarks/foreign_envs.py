@@ -1,24 +1,11 @@
 """The abstraction agent on environments that are not benchmarks, with the automatic
 configuration (``agents.abstraction.auto``) and no tuning: each env through ``na_envs.wrap`` with
-the task below, uniform reset-to-state samples, ``--seeds`` agents x ``--episodes`` episodes from
+its task, uniform reset-to-state samples, ``--seeds`` agents x ``--episodes`` episodes from
 ``agents.evaluation.initial_states`` (the task's initial state, then uniform in its initial box),
 success = reach the target and hold it to the last step.
 
-Tasks (state = the family's default: classic ``unwrapped.state``, MuJoCo / dm_control
-``[qpos, qvel]``):
-
-* ``pendulum-v1`` -- Gymnasium's Pendulum-v1 (100 steps of 0.05 s): domain |angle| <= 1 rad,
-  |rate| <= 4; target |angle| <= 0.1, |rate| <= 0.5; starts |angle|, |rate| <= 0.3.
-* ``inverted-pendulum-v5`` -- Gymnasium MuJoCo InvertedPendulum-v5 (100 steps of 0.04 s): the
-  task of ``benchmarks/wrapped_inverted_pendulum.py``.
-* ``point-mass`` -- dm_control ``point_mass`` ``easy`` (300 steps of 0.02 s): domain |x|, |y| <=
-  0.29 (inside the walls), speeds <= 0.15 (the terminal speed at full input is 0.1); target
-  |x|, |y| <= 0.02 (the suite's target radius is 0.015), speeds <= 0.05; starts |x|, |y| <= 0.25
-  at rest.
-* ``cartpole-balance`` -- dm_control ``cartpole`` ``balance`` (300 steps of 0.01 s): domain
-  |x| <= 1.5 (the rail ends at 1.8), |angle| <= 0.5 rad, |x_dot| <= 3, |rate| <= 5; target
-  |x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1; starts |x| <= 0.2, |angle| <= 0.1, speeds
-  <= 0.1.
+The envs and their tasks are ``na_envs.foreign``'s (registered ids); ``evaluate.py --benchmark
+wrapped_pendulum,... --preset auto`` runs the same agents with the full tables.
 
     python benchmarks/foreign_envs.py --env pendulum-v1,point-mass --seeds 10 --episodes 2
 """
@@ -31,49 +18,22 @@ import time
 import gymnasium
 import numpy as np
 
-import na_envs
+import na_envs  # noqa: F401  (registers the environments)
 from agents.abstraction.agent import AbstractionAgent
 from agents.abstraction.auto import auto_config
 from agents.evaluation import initial_states, run_episode
 from agents.results import _step_rates
 
 
-def _dm(domain, task, steps):
-    from dm_control import suite
-
-    return gymnasium.wrappers.TimeLimit(na_envs.DMControlEnv(suite.load(domain, task)), steps)
-
-
-def _inverted_pendulum_task():
-    from wrapped_inverted_pendulum import TASK     # same folder
-
-    return TASK
-
-
-ENVS = {
-    "pendulum-v1": (lambda: gymnasium.make("Pendulum-v1", max_episode_steps=100), lambda: dict(
-        state_low=[-1.0, -4.0], state_high=[1.0, 4.0], target=([-0.1, -0.5], [0.1, 0.5]),
-        initial_state=[0.3, 0.0], initial_box=([-0.3, -0.3], [0.3, 0.3]))),
-    "inverted-pendulum-v5": (lambda: gymnasium.make("InvertedPendulum-v5", max_episode_steps=100),
-                             _inverted_pendulum_task),
-    "point-mass": (lambda: _dm("point_mass", "easy", 300), lambda: dict(
-        state_low=[-0.29, -0.29, -0.15, -0.15], state_high=[0.29, 0.29, 0.15, 0.15],
-        target=([-0.02, -0.02, -0.05, -0.05], [0.02, 0.02, 0.05, 0.05]),
-        initial_state=[0.2, 0.2, 0.0, 0.0],
-        initial_box=([-0.25, -0.25, 0.0, 0.0], [0.25, 0.25, 0.0, 0.0]))),
-    "cartpole-balance": (lambda: _dm("cartpole", "balance", 300), lambda: dict(
-        state_low=[-1.5, -0.5, -3.0, -5.0], state_high=[1.5, 0.5, 3.0, 5.0],
-        target=([-0.5, -0.1, -1.0, -1.0], [0.5, 0.1, 1.0, 1.0]),
-        initial_state=[0.0, 0.1, 0.0, 0.0],
-        initial_box=([-0.2, -0.1, -0.1, -0.1], [0.2, 0.1, 0.1, 0.1]))),
-}
+ENVS = {"pendulum-v1": "na_envs/WrappedPendulum-v0",
+        "inverted-pendulum-v5": "na_envs/WrappedInvertedPendulum-v0",
+        "point-mass": "na_envs/PointMass-v0", "cartpole-balance": "na_envs/CartpoleBalance-v0"}
 
 
 def run(name: str, seeds: int, episodes: int, overrides: dict) -> dict:
-    make, task = ENVS[name]
     out = {"env": name, "episodes": 0, "success": 0, "violations": 0, "learn_s": [], "logs": []}
     for seed in range(seeds):
-        env = na_envs.wrap(make(), task())
+        env = gymnasium.make(ENVS[name])
         t = time.perf_counter()
         agent = AbstractionAgent(env, auto_config(env.unwrapped.task, **overrides)).learn(seed=seed)
         out["learn_s"].append(time.perf_counter() - t)

@@ -28,17 +28,14 @@ import gymnasium
 import numpy as np
 
 import na_envs
+from na_envs.foreign import TASKS
 from agents.abstraction.agent import AbstractionAgent
 from agents.abstraction.auto import auto_config
 from agents.abstraction.config import preset
 from agents.evaluation import initial_states, run_episode
 from agents.results import _step_rates
 
-TASK = dict(state_low=[-1.0, -0.2, -3.0, -5.0], state_high=[1.0, 0.2, 3.0, 5.0],
-            target=([-0.5, -0.05, -1.0, -0.5], [0.5, 0.05, 1.0, 0.5]),
-            initial_state=[0.0, 0.1, 0.0, 0.0],
-            initial_box=([-0.1, -0.1, -0.1, -0.1], [0.1, 0.1, 0.1, 0.1]),
-            state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",))
+TASK = TASKS["WrappedInvertedPendulum"]
 
 
 def main() -> None:

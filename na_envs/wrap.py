@@ -186,6 +186,16 @@ class TaskWrapper(gym.Wrapper):
         return self
 
     @property
+    def spec(self):
+        """The spec ``gymnasium.make`` gave this env (``na_envs.foreign``'s registered ids), else
+        the foreign env's."""
+        return self.__dict__.get("_task_spec") or self.env.spec
+
+    @spec.setter
+    def spec(self, value) -> None:
+        self.__dict__["_task_spec"] = value
+
+    @property
     def can_set_state(self) -> bool:
         """Whether ``reset(options={"state": x})`` works."""
         return self._set_state is not None

@@ -91,3 +91,27 @@ def test_auto_holds_a_foreign_pendulum_upright():
     records = [run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach_and_hold")
                for i, x0 in enumerate(initial_states(env, 5, seed=0))]
     assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)
+
+
+@pytest.mark.parametrize("name", ["wrapped_pendulum", "wrapped_inverted_pendulum", "point_mass",
+                                  "cartpole_balance"])
+def test_foreign_envs_are_benchmarks_with_their_tasks(name):
+    from agents.suite import get_benchmark
+    from na_envs.foreign import TASKS
+
+    bench = get_benchmark(name)
+    env = gymnasium.make(bench.env_id)
+    task = env.unwrapped.task
+    key = bench.env_id.split("/")[1].removesuffix("-v0")
+    np.testing.assert_array_equal(task.state_high, TASKS[key]["state_high"])
+    x, _ = env.reset(seed=0, options={"state": task.initial_state})
+    np.testing.assert_allclose(x, task.initial_state, atol=1e-9)
+    assert env.spec.id == bench.env_id and env.spec.max_episode_steps in (100, 300)
+    assert preset(name, "auto").data.samples == auto_choices(task)["samples"]["value"]
+    env.close()
+
+
+def test_evaluate_points_a_benchmark_without_a_preset_to_auto(capsys):
+    with pytest.raises(SystemExit):
+        evaluate.parse_args(["--benchmark", "point_mass"])
+    assert "auto" in capsys.readouterr().err

@@ -1,0 +1,80 @@
+"""Environments of other simulators behind the na_envs conventions (:func:`na_envs.wrap`), with a
+task each, registered so that ``evaluate.py --benchmark <name> --preset auto`` runs them (they
+have no tuned preset). The state is the family's default (classic ``unwrapped.state``, MuJoCo and
+dm_control ``[qpos, qvel]``); success is reaching the target and holding it to the last step.
+
+* ``na_envs/WrappedPendulum-v0`` -- Gymnasium's ``Pendulum-v1`` (100 steps of 0.05 s): domain
+  |angle from upright| <= 1 rad, |rate| <= 4; target |angle| <= 0.1, |rate| <= 0.5; start 0.3 rad
+  at rest, then uniform in |angle|, |rate| <= 0.3.
+* ``na_envs/WrappedInvertedPendulum-v0`` -- Gymnasium MuJoCo ``InvertedPendulum-v5`` (100 steps
+  of 0.04 s; state cart x, pole angle, their speeds; force command in [-3, 3]): domain |x| <= 1
+  (the rail), |angle| <= 0.2 rad (where the env ends the episode itself), |x_dot| <= 3,
+  |rate| <= 5; target |x| <= 0.5, |angle| <= 0.05, |x_dot| <= 1, |rate| <= 0.5; start 0.1 rad at
+  rest at x = 0, then uniform in every |coordinate| <= 0.1.
+* ``na_envs/PointMass-v0`` -- dm_control ``point_mass`` ``easy`` (300 steps of 0.02 s): domain
+  |x|, |y| <= 0.29 (inside the walls), speeds <= 0.15 (the terminal speed at full input is 0.1);
+  target |x|, |y| <= 0.02 (the suite's target radius is 0.015), speeds <= 0.05; start (0.2, 0.2)
+  at rest, then uniform in |x|, |y| <= 0.25 at rest.
+* ``na_envs/CartpoleBalance-v0`` -- dm_control ``cartpole`` ``balance`` (300 steps of 0.01 s):
+  domain |x| <= 1.5 (the rail ends at 1.8), |angle| <= 0.5 rad, |x_dot| <= 3, |rate| <= 5;
+  target |x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1; start 0.1 rad at rest, then
+  |x| <= 0.2, |angle| <= 0.1, speeds <= 0.1.
+
+Each factory takes task overrides as keyword arguments (``build_task``'s, e.g. ``target=``).
+gymnasium, MuJoCo and dm_control are imported when the env is made.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+
+from .wrap import DMControlEnv, wrap
+
+TASKS = {
+    "WrappedPendulum": dict(
+        state_low=[-1.0, -4.0], state_high=[1.0, 4.0], target=([-0.1, -0.5], [0.1, 0.5]),
+        initial_state=[0.3, 0.0], initial_box=([-0.3, -0.3], [0.3, 0.3]),
+        state_names=("angle", "rate"), action_names=("torque",)),
+    "WrappedInvertedPendulum": dict(
+        state_low=[-1.0, -0.2, -3.0, -5.0], state_high=[1.0, 0.2, 3.0, 5.0],
+        target=([-0.5, -0.05, -1.0, -0.5], [0.5, 0.05, 1.0, 0.5]),
+        initial_state=[0.0, 0.1, 0.0, 0.0],
+        initial_box=([-0.1, -0.1, -0.1, -0.1], [0.1, 0.1, 0.1, 0.1]),
+        state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
+    "PointMass": dict(
+        state_low=[-0.29, -0.29, -0.15, -0.15], state_high=[0.29, 0.29, 0.15, 0.15],
+        target=([-0.02, -0.02, -0.05, -0.05], [0.02, 0.02, 0.05, 0.05]),
+        initial_state=[0.2, 0.2, 0.0, 0.0],
+        initial_box=([-0.25, -0.25, 0.0, 0.0], [0.25, 0.25, 0.0, 0.0]),
+        state_names=("x", "y", "x_dot", "y_dot"), action_names=("force_x", "force_y")),
+    "CartpoleBalance": dict(
+        state_low=[-1.5, -0.5, -3.0, -5.0], state_high=[1.5, 0.5, 3.0, 5.0],
+        target=([-0.5, -0.1, -1.0, -1.0], [0.5, 0.1, 1.0, 1.0]),
+        initial_state=[0.0, 0.1, 0.0, 0.0],
+        initial_box=([-0.2, -0.1, -0.1, -0.1], [0.2, 0.1, 0.1, 0.1]),
+        state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
+}
+
+
+def _dm_control(domain: str, task: str) -> DMControlEnv:
+    from dm_control import suite
+
+    return DMControlEnv(suite.load(domain, task))
+
+
+def wrapped_pendulum(**task):
+    return wrap(gym.make("Pendulum-v1"), {**TASKS["WrappedPendulum"], **task})
+
+
+def wrapped_inverted_pendulum(**task):
+    return wrap(gym.make("InvertedPendulum-v5"), {**TASKS["WrappedInvertedPendulum"], **task})
+
+
+def point_mass(**task):
+    return wrap(_dm_control("point_mass", "easy"), {**TASKS["PointMass"], **task})
+
+
+def cartpole_balance(**task):
+    return wrap(_dm_control("cartpole", "balance"), {**TASKS["CartpoleBalance"], **task})
+
+
+__all__ = ["TASKS", "wrapped_pendulum", "wrapped_inverted_pendulum", "point_mass", "cartpole_balance"]
