@@ -659,7 +659,8 @@ class AbstractionAgent:
         return {"planner": self.config.planning.planner, "exact": one(self.plan), "bco": one(self.bco),
                 "bco_guided": one(getattr(self, "guided", None)), "active": one(active),
                 "tracking": tracking, "slice": self.config.planning.slice,
-                "heuristic": None if self.heuristic is None else type(self.heuristic).__name__,
+                "heuristic": type(getattr(self, "heuristic", None)).__name__
+                if getattr(self, "heuristic", None) is not None else None,
                 "planning_cells_built": len(self.plan_complex.cells()),
                 "cells_built": len(self.complex.cells()) if hasattr(self.complex, "cells") else None}
 
