@@ -67,6 +67,9 @@ BENCHMARKS = {
     "wrapped_inverted_pendulum": Benchmark(
         "wrapped_inverted_pendulum", "na_envs/WrappedInvertedPendulum-v0", {}, "reach_and_hold", {},
         "Gymnasium MuJoCo InvertedPendulum-v5: balance the pole near the rail's centre"),
+    "reacher": Benchmark(
+        "reacher", "na_envs/Reacher-v0", {}, "reach_and_hold", {},
+        "Gymnasium MuJoCo Reacher-v5: the fingertip to a fixed target, held"),
     "point_mass": Benchmark(
         "point_mass", "na_envs/PointMass-v0", {}, "reach_and_hold", {},
         "dm_control point_mass easy: reach the centre and stay"),

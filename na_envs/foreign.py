@@ -11,6 +11,12 @@ dm_control ``[qpos, qvel]``); success is reaching the target and holding it to t
   (the rail), |angle| <= 0.2 rad (where the env ends the episode itself), |x_dot| <= 3,
   |rate| <= 5; target |x| <= 0.5, |angle| <= 0.05, |x_dot| <= 1, |rate| <= 0.5; start 0.1 rad at
   rest at x = 0, then uniform in every |coordinate| <= 0.1.
+* ``na_envs/Reacher-v0`` -- Gymnasium MuJoCo ``Reacher-v5`` (100 steps of 0.02 s), a fixed
+  target: the state is the arm's (shoulder and elbow angles, their speeds; ``get_state`` /
+  ``set_state`` below), the goal body is put at the fingertip of the joint angles
+  ``REACHER_GOAL`` = (0.8, 1.2) rad at every set state. Domain shoulder in [-0.5, 1.6], elbow in
+  [-0.5, 2.0], speeds <= 6 rad/s; target the goal angles +- 0.1 rad, speeds <= 0.5; start
+  |angles| <= 0.1 at rest (the env's own reset range).
 * ``na_envs/PointMass-v0`` -- dm_control ``point_mass`` ``easy`` (300 steps of 0.02 s): domain
   |x|, |y| <= 0.29 (inside the walls), speeds <= 0.15 (the terminal speed at full input is 0.1);
   target |x|, |y| <= 0.02 (the suite's target radius is 0.015), speeds <= 0.05; start (0.2, 0.2)
@@ -26,6 +32,7 @@ gymnasium, MuJoCo and dm_control are imported when the env is made.
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 
 from .wrap import DMControlEnv, wrap
 
@@ -40,6 +47,13 @@ TASKS = {
         initial_state=[0.0, 0.1, 0.0, 0.0],
         initial_box=([-0.1, -0.1, -0.1, -0.1], [0.1, 0.1, 0.1, 0.1]),
         state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
+    "Reacher": dict(
+        state_low=[-0.5, -0.5, -6.0, -6.0], state_high=[1.6, 2.0, 6.0, 6.0],
+        target=([0.7, 1.1, -0.5, -0.5], [0.9, 1.3, 0.5, 0.5]),
+        initial_state=[0.0, 0.0, 0.0, 0.0],
+        initial_box=([-0.1, -0.1, 0.0, 0.0], [0.1, 0.1, 0.0, 0.0]),
+        state_names=("shoulder", "elbow", "shoulder_dot", "elbow_dot"),
+        action_names=("shoulder_torque", "elbow_torque")),
     "PointMass": dict(
         state_low=[-0.29, -0.29, -0.15, -0.15], state_high=[0.29, 0.29, 0.15, 0.15],
         target=([-0.02, -0.02, -0.05, -0.05], [0.02, 0.02, 0.05, 0.05]),
@@ -53,6 +67,24 @@ TASKS = {
         initial_box=([-0.2, -0.1, -0.1, -0.1], [0.2, 0.1, 0.1, 0.1]),
         state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
 }
+
+
+#: Reacher-v5's fixed goal: joint angles (shoulder, elbow) whose fingertip the target is
+REACHER_GOAL = (0.8, 1.2)
+_REACHER_LINKS = (0.1, 0.11)       # shoulder to elbow, elbow to fingertip (reacher.xml)
+
+
+def _reacher_state(env) -> np.ndarray:
+    d = env.unwrapped.data
+    return np.r_[d.qpos[:2], d.qvel[:2]]
+
+
+def _set_reacher_state(env, x) -> None:
+    """The arm at x = (angles, speeds); the goal body at the fingertip of REACHER_GOAL."""
+    q1, q2 = REACHER_GOAL
+    a, b = _REACHER_LINKS
+    goal = [a * np.cos(q1) + b * np.cos(q1 + q2), a * np.sin(q1) + b * np.sin(q1 + q2)]
+    env.unwrapped.set_state(np.r_[x[:2], goal], np.r_[x[2:4], 0.0, 0.0])
 
 
 def _dm_control(domain: str, task: str) -> DMControlEnv:
@@ -69,6 +101,11 @@ def wrapped_inverted_pendulum(**task):
     return wrap(gym.make("InvertedPendulum-v5"), {**TASKS["WrappedInvertedPendulum"], **task})
 
 
+def reacher(**task):
+    return wrap(gym.make("Reacher-v5"), {**TASKS["Reacher"], **task}, get_state=_reacher_state,
+                set_state=_set_reacher_state)
+
+
 def point_mass(**task):
     return wrap(_dm_control("point_mass", "easy"), {**TASKS["PointMass"], **task})
 
@@ -77,4 +114,5 @@ def cartpole_balance(**task):
     return wrap(_dm_control("cartpole", "balance"), {**TASKS["CartpoleBalance"], **task})
 
 
-__all__ = ["TASKS", "wrapped_pendulum", "wrapped_inverted_pendulum", "point_mass", "cartpole_balance"]
+__all__ = ["TASKS", "REACHER_GOAL", "wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
+           "point_mass", "cartpole_balance"]

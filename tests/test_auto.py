@@ -93,8 +93,8 @@ def test_auto_holds_a_foreign_pendulum_upright():
     assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)
 
 
-@pytest.mark.parametrize("name", ["wrapped_pendulum", "wrapped_inverted_pendulum", "point_mass",
-                                  "cartpole_balance"])
+@pytest.mark.parametrize("name", ["wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
+                                  "point_mass", "cartpole_balance"])
 def test_foreign_envs_are_benchmarks_with_their_tasks(name):
     from agents.suite import get_benchmark
     from na_envs.foreign import TASKS
