@@ -247,6 +247,9 @@ _PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory
                         trajectory_restart=True,
                         q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, reinit="always",
                         tighten="safety", gain_r=(0.01, 0.4))
+# the exact plan, for planner="exact" (the preset plans none): the input slice, every state
+# coordinate in the edge cost, the speed included (the "parking" preset's comment)
+_PARKING_PLANNING = dict(slice="input", heuristic="geodesic", position_weight_ratio=0.0)
 _PENDULUM_GAIN = dict(gain_q=(10.0, 0.01), gain_r=(0.001,), alpha=0.99)
 
 PRESETS: dict[str, dict[str, AgentConfig]] = {
@@ -291,17 +294,20 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     # trajectory optimised from 500 sampled piecewise-constant starts (the wide arc into the spot
     # is not a local improvement of the direct approach), re-solved at every step with a one-step
     # tube (the stage-wise tube of the car's position outgrows the lot over 60 steps), obstacle
-    # faces guarding its QPs. No cell path (planner="none"): the trajectory follows none, and the
-    # A* search exhausts its budget at 24 neurons and 10 obstacle boxes. 24 neurons: half the
+    # faces guarding its QPs. No cell path (planner="none"): the trajectory follows none; tracking
+    # the exact plan with the pursuit point parks 1 of 6 (docs/experiments.md). For that plan the
+    # edge cost measures every state coordinate (_PARKING_PLANNING): with the speed left out, its
+    # cells cost nothing to cross and A* exhausts its 20 000 expansions on seed 2 of 3; with it
+    # A* reaches on seeds 0-5 in 5 600-15 200 expansions. 24 neurons: half the
     # one-step error of 12; a 100x costlier input in the minimax game (the default gain turns a
     # heading error into a 1.4 m/s speed tube within 5 steps).
     "parking": {
         "default": _config(samples=3000, hidden=(24,), target="delta", planner="none",
                            train_options={"epochs": 400, "batch_size": 64},
-                           trajectory_samples=500, **_PARKING_CONTROL),
+                           trajectory_samples=500, **_PARKING_CONTROL, **_PARKING_PLANNING),
         "quick": _config(samples=3000, hidden=(24,), target="delta", planner="none",
                          train_options={"epochs": 200, "batch_size": 64},
-                         trajectory_samples=200, **_PARKING_CONTROL),
+                         trajectory_samples=200, **_PARKING_CONTROL, **_PARKING_PLANNING),
     },
     # dm_control swing-up: the receding-horizon MPC (20 steps) never pumps energy, so the nominal
     # is one optimised 440-step (8.8 s) motion, tracked with the minimax gains, then the tube-MPC
