@@ -2,6 +2,7 @@
 
     python benchmarks/planning.py --json
     python benchmarks/planning.py --layouts [--layout-seeds 3] [--joint]
+    python benchmarks/planning.py --parking 6 [--position-weight-ratio 0.05]
 
 Setup: ``na_envs/Vehicle-v0`` with its default layout (initial (-2, 0, 0), obstacle box
 x in [-0.6, 0.6], y in [-0.9, 0.9], target box x in [1.6, 2.2], y in [-0.3, 0.3]); 1500 sampled
@@ -23,6 +24,12 @@ meeting the input slab at u = 0, the geodesic A* heuristic, multi-bit moves cert
 printed (Alg. 1) and guided BCO, n_max = 1; ``--joint`` adds A* over every joint cell (the planner
 before the slice, 20 000 expansions). Per layout and planner: found or not, seconds, cells built,
 expansions, path cost (none for a failure), the check's answer.
+
+``--parking N``: the parking agent of seeds 0..N-1 (its default preset, learnt through the agent,
+so with the torch training module) planned with A* over the input slice as the preset's planning
+section says (``planner="exact"``; ``--position-weight-ratio`` overrides which state coordinates
+the edge cost measures: the preset's 0 measures all, 0.05 leaves the speed out); per seed: status,
+expansions, seconds, cells on the path, cost.
 
 Figures: status, path cost, cells on the path, cells expanded, cost evaluations, LPs, seconds (wall;
 ``cpu_seconds``: process CPU time, steadier on a shared machine; ``complex_cell_seconds``: the part
@@ -164,6 +171,32 @@ def layout_runs(net, layout_seeds: int = 1, joint: bool = False, slab: float = 1
     return rows
 
 
+def parking_runs(seeds: int, ratio: float | None = None) -> list[dict]:
+    """A* on the parking agent of each seed (module docstring, ``--parking``)."""
+    import warnings
+
+    import gymnasium
+    import na_envs  # noqa: F401  (registers the envs)
+    from agents.abstraction.agent import AbstractionAgent
+    from agents.abstraction.config import preset
+
+    planning = {"planner": "exact"} if ratio is None else {"planner": "exact",
+                                                           "position_weight_ratio": ratio}
+    rows = []
+    for seed in range(seeds):
+        cfg = preset("parking", "default", planning=planning, tracking="target")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            agent = AbstractionAgent(gymnasium.make("na_envs/Parking-v0"), cfg).learn(seed=seed)
+        p = agent.plan
+        rows.append({"seed": seed, "status": p.status, "expanded": p.expanded,
+                     "seconds": round(p.seconds, 2), "cells_on_path": len(p.keys) if p.reached else None,
+                     "path_cost": round(p.total_cost, 4) if p.reached else None,
+                     "position_weight_ratio": cfg.planning.position_weight_ratio})
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
@@ -181,8 +214,15 @@ def main(argv=None) -> int:
                     help="plan on the seeded layouts of na_envs.layouts (module doc)")
     ap.add_argument("--layout-seeds", type=int, default=1, help="layouts per K (with --layouts)")
     ap.add_argument("--joint", action="store_true", help="with --layouts: also A* over all joint cells")
+    ap.add_argument("--parking", type=int, default=0, metavar="N",
+                    help="plan the parking agents of seeds 0..N-1 (module docstring)")
+    ap.add_argument("--position-weight-ratio", type=float, default=None,
+                    help="with --parking: planning.position_weight_ratio (default: the preset's)")
     args = ap.parse_args(argv)
 
+    if args.parking:
+        parking_runs(args.parking, args.position_weight_ratio)
+        return 0
     import gymnasium
     import na_envs  # noqa: F401  (registers the envs)
     from na_envs.data import sample_transitions
