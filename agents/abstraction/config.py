@@ -295,7 +295,7 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     # is not a local improvement of the direct approach), re-solved at every step with a one-step
     # tube (the stage-wise tube of the car's position outgrows the lot over 60 steps), obstacle
     # faces guarding its QPs. No cell path (planner="none"): the trajectory follows none; tracking
-    # the exact plan with the pursuit point parks 1 of 6 (docs/experiments.md). For that plan the
+    # the exact plan with the pursuit point parks 2 of 6 (docs/experiments.md). For that plan the
     # edge cost measures every state coordinate (_PARKING_PLANNING): with the speed left out, its
     # cells cost nothing to cross and A* exhausts its 20 000 expansions on seed 2 of 3; with it
     # A* reaches on seeds 0-5 in 5 600-15 200 expansions. 24 neurons: half the
@@ -328,7 +328,8 @@ def preset(benchmark: str, name: str = "default", env_kwargs: dict | None = None
     """The agent configuration of ``benchmark`` under preset ``name``, with ``overrides`` (flat
     names or sections, see :meth:`AgentConfig.replace`). ``name="auto"``: the automatic
     configuration (``agents.abstraction.auto``) of the benchmark's task, its env made with
-    ``env_kwargs`` over the suite's; any benchmark of ``agents.suite.BENCHMARKS``."""
+    ``env_kwargs`` over the suite's; any benchmark of ``agents.suite.BENCHMARKS``. The tuned
+    presets do not depend on the env, so they ignore ``env_kwargs``."""
     if name == "auto":
         from .auto import auto_config
 
@@ -357,4 +358,5 @@ def benchmark_task(benchmark: str, env_kwargs: dict | None = None):
 
 
 __all__ = ["AgentConfig", "DataConfig", "ModelConfig", "ErrorBoundConfig", "CellsConfig",
-           "PlanningConfig", "ControlConfig", "TrajectoryConfig", "PRESETS", "preset", "benchmark_task", "FLAT_NAMES"]
+           "PlanningConfig", "ControlConfig", "TrajectoryConfig", "PRESETS", "preset", "benchmark_task",
+           "FLAT_NAMES"]
