@@ -242,3 +242,32 @@ def test_best_effort_prefers_an_input_the_model_keeps_inside_the_domain():
     assert u[0] == -1.0 and md is None
     no_model = HybridController(mpc, best_effort=relaxed)
     assert no_model._safest(x, [towards, away])[0][0] == 1.0      # consistent first, unchecked
+
+
+def test_a_propagated_nominal_not_solved_as_posed_is_re_solved_from_the_measured_state():
+    """With a propagated nominal (reinit="tube_exit") whose error set has grown so that its
+    problem is only solved relaxed, the controller re-solves from the measured state with
+    E_0 = {0}, and takes that solution where it is solved as posed (certified); where it is not,
+    the propagated nominal and its solution are kept."""
+    mode, mpc = make(N=12)
+    term = terminal_box([0.4, -0.05], [0.6, 0.05])
+    x = np.array([0.3, 0.0])
+    ctrl = HybridController(mpc)
+    ctrl.set_transition(modes=[mode], terminal=term, x_ref=[0.5, 0.0])
+    _, first = ctrl.step(x)
+    assert first.status == "optimal" and first.certified
+    # the same nominal, a tube wide enough that the terminal box is out of reach from it
+    wide = np.diag([0.02, 0.02])
+    assert mpc.solve(x, [mode] * 12, term, x_ref=[0.5, 0.0], error_set=wide,
+                     terminal_soft=True).status != "optimal"
+    ctrl.x_bar, ctrl.E = x.copy(), wide
+    _, info = ctrl.step(x)
+    assert info.status == "optimal" and info.certified and info.reinitialised
+    assert np.allclose(info.x_bar, x)
+    # a goal no state reaches: the re-solve is no better, the propagated nominal stays
+    ctrl.set_transition(modes=[mode], terminal=terminal_box([5.0, -0.05], [5.2, 0.05]),
+                        x_ref=[5.1, 0.0])
+    x_bar_before = ctrl.x_bar.copy()
+    _, info = ctrl.step(ctrl.x_bar.copy())
+    assert info.status == "relaxed" and not info.certified and not info.reinitialised
+    assert np.allclose(info.x_bar, x_bar_before)

@@ -404,3 +404,31 @@ def test_bad_input_raises(bad):
     kw.update(bad)
     with pytest.raises(ValueError):
         TubeMPC(**kw)
+
+
+def test_infeasible_rollout_is_repaired_by_holding_the_feasible_prefixs_cell():
+    """The rollout enters cell b (x1 >= 0, x2 <= 0) at a speed the tightened QP cannot meet: b
+    admits no forward speed, and one step of the input cannot brake from a speed that crosses the
+    tube's band around x1 = 0.  The full sequence is infeasible; its longest feasible prefix, held
+    in cell a, gives a full-horizon plan (status optimal, every step in its cell), not the
+    shortened horizon of before."""
+    A, B, c = double_integrator()
+    a = Mode(A, B, c, *box([-2, -1.5, -1], [0, 1.5, 1]), "a")
+    b = Mode(A, B, c, *box([0, -1.5, -1], [2, 0.0, 1]), "b")
+
+    def locate(z):
+        return a if z[0] <= 0 else b
+
+    mpc = make_mpc(A, B, N=20, eps=0.01)
+    x0 = np.array([-0.3, 0.6])
+    U = np.zeros((20, 1))
+    modes, _ = mpc.rollout_modes(x0, U, locate)
+    assert [m.key for m in modes].count("b") > 0          # the iteration's start crosses
+    full = mpc.solve(x0, modes, terminal_from_mode(modes[-1]), x_ref=[0.5, 0])
+    assert full.status == "infeasible"
+    s = mpc.solve_sequence(x0, locate, x_ref=[0.5, 0.0], u_init=U)
+    assert s.status == "optimal" and s.horizon == 20
+    assert s.info.get("held_tail", 0) > 0
+    for i in range(s.horizon):
+        z = np.concatenate([s.x_bar[i], s.u_bar[i]])
+        assert s.modes[i].contains(z, tol=1e-7) and locate(z) is s.modes[i]

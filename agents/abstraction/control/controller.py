@@ -11,7 +11,9 @@ Scheme (tube-MPC with a propagated nominal):
   (``TubeMPC.solve_transition(min_exact=...)``, needs the MPC's own gain): one QP per step.
 * The nominal is re-initialised at the measured state (x_bar = x, E = {0}) when the error leaves the
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
-  from the propagated nominal fails, or every step with ``reinit="always"`` (Chisci-style).
+  from the propagated nominal fails, or is not solved as posed (a shortened horizon, relaxed)
+  while the one from the measured state is, or every step with ``reinit="always"``
+  (Chisci-style).
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
   (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``: MPCs of the
   same weights, tried in turn, e.g. with the one-step margin W on the domain and the guards, then
@@ -271,10 +273,17 @@ class HybridController:
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
         sol = self._solve(self.x_bar, shifted=not reinit)
-        if not sol.ok and not reinit:
-            reinit = True
+        if sol.status != Status.OPTIMAL and not reinit:
+            # the propagated nominal's problem failed or was not solved as posed (a shortened
+            # horizon, relaxed): re-solved from the measured state with E_0 = {0} it may be; the
+            # propagated solution is kept where that is no better
+            x_bar_prop, E_prop = self.x_bar, self.E
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-            sol = self._solve(self.x_bar)
+            fresh = self._solve(self.x_bar)
+            if fresh.status == Status.OPTIMAL or not sol.ok:
+                sol, reinit = fresh, True
+            else:
+                self.x_bar, self.E = x_bar_prop, E_prop
         if reinit:
             self.reinits += 1
         qp_it = sol.qp_iterations

@@ -74,8 +74,12 @@ terminal soft), repeat until the modes agree; then solve once with every step co
 mode's tightened polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
-of u_ref held are tried.  If that fails, shorter prefixes of the sequence are tried
-(status "short_horizon"), else "infeasible" (the controller then falls back).  ``guards``
+of u_ref held are tried.  Where a candidate is infeasible over the full horizon, its longest
+feasible prefix (bisection: the prefixes of a feasible prefix are feasible) is extended to the full
+horizon with its last cell held (the rollout's later cell changes are what the tightened QP could
+not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible too, the
+prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
+passes to the next, and with none "infeasible" (the controller then falls back).  ``guards``
 (optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
 iteration's, so its inputs do not run through an obstacle the final cell-constrained QP would
 then have to avoid, and the cell-constrained ones, where a face is often not a facet of the cell
@@ -682,42 +686,70 @@ class TubeMPC:
             if same:
                 break
         self._try_shortcut = bool(same and it <= 2)
-        # Final solves, every step in its mode's tightened polytope: the iterated modes first,
-        # then (if they admit no feasible QP at any horizon) the modes of the initial inputs and
-        # of u_ref held, which start from cells the state is known to reach.
+        # Final solves, every step in its mode's tightened polytope, over the full horizon: the
+        # iterated modes first, then (where they admit no plan at any horizon) the modes of the
+        # initial inputs and of u_ref held, which start from cells the state is known to reach.
         candidates = [modes, first_modes]
         held, _ = self.rollout_modes(x0, np.tile(u_ref, (N, 1)), locate, allowed, current_mode)
         if held is not None:
             candidates.append(held)
-        final, seen = None, set()
+        solved: dict = {}
+
+        def final_qp(cand, k):
+            # Soundness: the last predicted state x_bar_k must also lie in an allowed cell. With
+            # no terminal set of the caller's, it must admit some u with (x_bar_k, u) in the mode
+            # the rollout gave step k (the last step's mode for k = N), tightened like a stage.
+            nonlocal fast, qp_solves, qp_it
+            md = cand[min(k, len(cand) - 1)]
+            key = (tuple(mode_key(m) for m in cand[:k]), mode_key(md))
+            if key in solved:
+                return solved[key]
+            term = terminal if terminal is not None else terminal_from_mode(
+                md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
+            if fast is not None and k == N and key[0] == sig0:
+                sol, fast = fast, None                      # the shortcut's QP: solved
+                self._finish(sol, fast_prob, x0, x_ref, u_ref)
+            else:
+                qp_solves += 1
+                sol = self.solve(x0, cand[:k], term, x_ref, u_ref, error_set,
+                                 cell_constraints=True, terminal_soft=terminal is not None)
+                qp_it += sol.qp_iterations
+            solved[key] = sol
+            return sol
+
+        final = None
         for cand in candidates:
-            sig = tuple(mode_key(md) for md in cand)
-            if sig in seen:
-                continue
-            seen.add(sig)
-            for k in [N] + [k for k in (N // 2, N // 4, 2, 1) if 0 < k < N]:
-                # Soundness: the last predicted state x_bar_k must also lie in an allowed cell.
-                # With no terminal set of the caller's, it must admit some u with (x_bar_k, u) in
-                # the mode the rollout gave step k (the last step's mode for k = N), tightened
-                # like a stage.
-                md = cand[min(k, N - 1)]
-                term = terminal if terminal is not None else terminal_from_mode(
-                    md, tighten=None if self.tighten_rows is None else self.tighten_rows(md))
-                if fast is not None and k == N and sig == sig0:   # the shortcut's QP: solved
-                    final, fast = fast, None
-                    self._finish(final, fast_prob, x0, x_ref, u_ref)
-                else:
-                    final = self.solve(x0, cand[:k], term, x_ref, u_ref, error_set,
-                                       cell_constraints=True, terminal_soft=terminal is not None)
-                    qp_solves += 1; qp_it += final.qp_iterations
-                if final.ok:
-                    if k < N and final.status == Status.OPTIMAL:
-                        final.status = Status.SHORT_HORIZON
-                    elif k < N:
-                        final.info["short"] = True
-                    break
-            if final.ok:
+            final = final_qp(cand, N)
+            if final.ok or N == 1:
                 break
+            # Infeasible over the full horizon: the candidate's longest feasible prefix k (a
+            # feasible prefix's own prefixes are feasible, so bisect), then the full horizon again
+            # with the steps after k held in the prefix's last cell (the rollout's cell changes
+            # there are what the tightened QP could not meet in time); else the k-step plan
+            # ("short_horizon").  The candidates come in order of preference: a repaired or
+            # shortened plan of the iterated modes wins over the initial modes' full plan, which
+            # may keep the nominal in a cell the cost wants to leave (measured on the pendulum:
+            # the hold drifted out of its target).
+            lo, hi, short = 0, N, None                      # lo feasible (0: none), hi not
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                s2 = final_qp(cand, mid)
+                if s2.ok:
+                    lo, short = mid, s2
+                else:
+                    hi = mid
+            if short is None:
+                continue
+            final = final_qp(list(cand[:lo]) + [cand[lo - 1]] * (N - lo), N)
+            if final.ok:
+                final.info["held_tail"] = N - lo
+                break
+            final = short
+            if final.status == Status.OPTIMAL:
+                final.status = Status.SHORT_HORIZON
+            else:
+                final.info["short"] = True
+            break
         final.mode_iterations = it
         final.qp_solves, final.qp_iterations = qp_solves, qp_it
         final.solve_time = time.perf_counter() - t_start
