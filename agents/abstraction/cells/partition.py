@@ -225,6 +225,9 @@ class CellComplex:
         self._r0 = np.concatenate(r0) if r0 else np.zeros(0)
         self.n_bits = k
         self._hidden = list(zip(network.weights[:-1], network.biases[:-1]))
+        # locate's first matmul: the first layer and the region faces stacked
+        self._first = (np.vstack([self._hidden[0][0], self._R]),
+                       np.concatenate([self._hidden[0][1], self._r0]), len(self._hidden[0][1]))
         self._cell_by_bits: dict[bytes, Cell] = {}     # locate's cache, keyed by the bits' bytes
         # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
         # on D: they are never used to split (and never make a vertex degenerate)
@@ -327,13 +330,18 @@ class CellComplex:
         return self._planes
 
     def _point_bits(self, z: np.ndarray) -> np.ndarray:
-        """Pattern of one point z (1-D): the layers' pre-activations, then the region faces."""
-        o, bits = z, []
-        for W, b in self._hidden:
-            y = W @ o + b
-            bits.append(y >= 0.0)
-            o = np.maximum(y, 0.0)
-        bits.append(self._R @ z + self._r0 >= 0.0)
+        """Pattern of one point z (1-D): the layers' pre-activations, then the region faces (one
+        matmul for the first layer and the faces: the hot path of ``locate``)."""
+        F, f, h1 = self._first
+        y = F @ z + f
+        if len(self._hidden) == 1:
+            return y >= 0.0
+        bits, o = [y[:h1] >= 0.0], np.maximum(y[:h1], 0.0)
+        for W, b in self._hidden[1:]:
+            yl = W @ o + b
+            bits.append(yl >= 0.0)
+            o = np.maximum(yl, 0.0)
+        bits.append(y[h1:] >= 0.0)
         return np.concatenate(bits)
 
     def locate(self, z) -> Cell | None:

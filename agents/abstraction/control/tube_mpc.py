@@ -689,10 +689,13 @@ class TubeMPC:
         # Final solves, every step in its mode's tightened polytope, over the full horizon: the
         # iterated modes first, then (where they admit no plan at any horizon) the modes of the
         # initial inputs and of u_ref held, which start from cells the state is known to reach.
-        candidates = [modes, first_modes]
-        held, _ = self.rollout_modes(x0, np.tile(u_ref, (N, 1)), locate, allowed, current_mode)
-        if held is not None:
-            candidates.append(held)
+        def candidates():               # the rollout of u_ref held only where it is needed
+            yield modes
+            yield first_modes
+            held, _ = self.rollout_modes(x0, np.tile(u_ref, (N, 1)), locate, allowed, current_mode)
+            if held is not None:
+                yield held
+
         solved: dict = {}
 
         def final_qp(cand, k):
@@ -718,7 +721,7 @@ class TubeMPC:
             return sol
 
         final = None
-        for cand in candidates:
+        for cand in candidates():
             final = final_qp(cand, N)
             if final.ok or N == 1:
                 break
