@@ -25,9 +25,10 @@ def test_vehicle_task_gets_the_plan_and_a_free_heading():
 
 
 def test_env_kwargs_reach_the_rules():
-    """Without obstacles no cell path is planned: the tube-MPC tracks the target."""
+    """Without obstacles no cell path is planned: the identification chooses the tracking."""
     cfg = preset("vehicle", "auto", env_kwargs={"obstacles": []})
-    assert cfg.planning.planner == "none" and cfg.control.tracking == "target"
+    assert cfg.planning.planner == "none" and cfg.control.tracking == "auto"
+    assert cfg.model.grow_rounds == 2
     assert preset("vehicle", "auto", horizon=7).control.horizon == 7
 
 

@@ -68,6 +68,7 @@ from scipy.optimize import lsq_linear
 from scipy.linalg import solve_discrete_are
 
 from .config import AgentConfig
+from . import identify
 from .data import as_transitions, coverage
 from .control.controller import HybridController
 from .control.diagnosis import Diagnosis, diagnose
@@ -132,9 +133,14 @@ class AbstractionAgent:
         self.env = env
         self.task = env.unwrapped.task
         self.config = cfg = config or AgentConfig()
-        if cfg.control.tracking not in ("waypoints", "target", "trajectory"):
-            raise ValueError(f"unknown tracking {cfg.control.tracking!r}; expected 'waypoints', 'target' "
-                             "or 'trajectory'")
+        if cfg.control.tracking not in ("waypoints", "target", "trajectory", "auto"):
+            raise ValueError(f"unknown tracking {cfg.control.tracking!r}; expected 'waypoints', 'target', "
+                             "'trajectory' or 'auto'")
+        if cfg.control.tracking == "auto" and cfg.planning.planner != "none":
+            raise ValueError("tracking='auto' chooses between 'target' and 'trajectory', which follow "
+                             f"no plan: it needs planner 'none', got {cfg.planning.planner!r}")
+        if cfg.model.grow_rounds < 0:
+            raise ValueError(f"model.grow_rounds must be >= 0, got {cfg.model.grow_rounds!r}")
         if cfg.planning.planner not in PLANNERS:
             raise ValueError(f"unknown planner {cfg.planning.planner!r}; expected one of {PLANNERS}")
         if cfg.planning.slice not in ("input", "joint"):
@@ -178,8 +184,78 @@ class AbstractionAgent:
         """Run the offline pipeline (module docstring, steps 1-6) for ``seed``; with ``data``
         ((X, U, X_next), a dict or .npz path with those keys, or a Minari dataset) the model learns
         from those transitions and the env is not sampled (``data_source`` names their sampling
-        law in the error-bound statement).  With ``error_bound.closed_loop_rounds`` > 0 and no
-        ``data``, eps is then refined on the closed loop (:meth:`refine_error_bound`)."""
+        law in the error-bound statement).  Then the identification (``agents.abstraction.
+        identify``): with ``model.grow_rounds`` > 0 and no ``data``, learn again with a larger
+        model while eps exceeds the input authority; with ``control.tracking="auto"``, choose
+        target tracking or a long nominal with its horizon found (the config is replaced by the
+        choice).  With ``error_bound.closed_loop_rounds`` > 0 and no ``data``, eps is then refined
+        on the closed loop (:meth:`refine_error_bound`)."""
+        auto = self.config.control.tracking == "auto"
+        if auto:
+            self.config = self.config.replace(tracking="target")
+        rounds = self.config.model.grow_rounds if data is None else 0
+        record = {"models": []} if rounds or auto else None
+        for r in range(rounds + 1):
+            self._learn_once(seed, progress, data, data_source)
+            coarse = identify.too_coarse(self.report["diagnosis"])
+            if record is not None:
+                record["models"].append({
+                    "samples": self.samples, "hidden": list(self.config.model.hidden),
+                    "authority_ratio": identify.authority_ratio(self.report["diagnosis"]),
+                    "too_coarse": coarse})
+            bigger = identify.grown(self.config) if coarse and r < rounds else None
+            if bigger is None:
+                break
+            self.config = bigger.replace(tracking=self.config.control.tracking)
+        if auto:
+            self._choose_tracking(record)
+        if data is None and self.config.error_bound.closed_loop_rounds > 0:
+            self.refine_error_bound(self.config.error_bound.closed_loop_rounds,
+                                    self.config.error_bound.closed_loop_episodes, progress=progress)
+        if record is not None:
+            self.report["identification"] = record
+        return self
+
+    def _choose_tracking(self, record: dict) -> None:
+        """``tracking="auto"`` (``identify``): keep target tracking where it reaches the target on
+        the model, else a long nominal, the shortest of ``identify.horizons`` ending in the
+        target (else the one ending nearest it, in the stage cost's Q-norm)."""
+        budget = identify.episode_budget(self.env)
+        reached, steps = identify.model_reaches(self, budget)
+        record["target_tracking_on_model"] = {"reached": reached, "steps": steps, "budget": budget}
+        if reached:
+            record["tracking"] = "target"
+            return
+        tried = record["trajectory_horizons"] = []
+        x0 = np.asarray(self.task.initial_state, float)
+        best = None
+        for N in identify.horizons(budget, self.config.control.horizon):
+            self.config = self.config.replace(tracking="trajectory", trajectory={"horizon": N})
+            self._build_controller()
+            t = time.perf_counter()
+            s = self._tracker.optimise(x0)
+            end = None if s.x_bar is None else s.x_bar[-1]
+            ends = bool(end is not None and s.ok and self.task.target.contains(end))
+            gap = np.inf if end is None or not s.ok else \
+                float(np.sqrt((end - self.x_goal) @ self.Q @ (end - self.x_goal)))
+            tried.append({"horizon": N, "status": str(s.status), "ends_in_target": ends,
+                          "end_distance": gap, "seconds": time.perf_counter() - t})
+            if best is None or ends or gap < best[1]:
+                best = (N, gap, s)
+            if ends:
+                break
+        N, _, s = best
+        if N != self.config.trajectory.horizon:
+            self.config = self.config.replace(trajectory={"horizon": N})
+            self._build_controller()
+        self.trajectory = s
+        record["tracking"] = f"trajectory ({N} steps)"
+        self.report["trajectory"] = self._trajectory_summary()
+        self.report["plan"] = self._plan_summary()
+        self._report_diagnosis()
+
+    def _learn_once(self, seed, progress, data, data_source) -> None:
+        """One pass of the offline pipeline (steps 1-6), with the diagnosis."""
         from .model.training import ReLUModel  # the only torch module: imported where it is needed
 
         cfg, task, timing = self.config, self.task, {}
@@ -261,10 +337,6 @@ class AbstractionAgent:
                                           action_names=task.action_names)},
         }
         self._report_diagnosis()
-        if data is None and cfg.error_bound.closed_loop_rounds > 0:
-            self.refine_error_bound(cfg.error_bound.closed_loop_rounds,
-                                    cfg.error_bound.closed_loop_episodes, progress=progress)
-        return self
 
     def refine_error_bound(self, rounds: int, episodes: int = 4, level: float | None = None,
                            progress: bool = False) -> list[dict]:

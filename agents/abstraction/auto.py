@@ -16,7 +16,12 @@ rules:
   ``ControlConfig``.
 * **Tracking.** With obstacles: the exact planner (A* over the input slice with the geodesic
   heuristic) and the pursuit point along its free regions (``tracking="waypoints"``). Without:
-  no cell path, the tube-MPC tracks the target (``tracking="target"``).
+  no cell path; the tube-MPC tracks the target where, run on the model, it reaches it within
+  the episode's steps, else one long optimised nominal with its horizon found
+  (``tracking="auto"``, ``agents.abstraction.identify``: energy pumping).
+* **Identification.** Where eps exceeds the one-step input authority in every actuated
+  dimension, the model is learned again with twice the samples and neurons, up to twice
+  (``model.grow_rounds``).
 * **Tube scheme.** Re-solved from the measured state at every step (``reinit="always"``) over 20
   steps, the domain walls and obstacle faces tightened by the one-step error bound W at every
   step of the horizon (``tighten="safety"``, ``tube="one_step"``), obstacle faces guarding every
@@ -31,9 +36,9 @@ rules:
   see the cart drift while the pole is held, unless the terminal cost prices it (dm_control
   ``cartpole`` ``balance``: 0/2 held with 10 x Q, 2/2 with the LQR cost-to-go).
 
-What the rules cannot see, and a tuned preset adds: long optimised nominals for tasks that need a
-non-monotone route (energy pumping, backing up: the swing-up's and parking's ``tracking=
-"trajectory"``), and the sound multi-step tube (the vehicle's ``tighten="tube"``).
+What the rules cannot see, and a tuned preset adds: a long optimised nominal where there are
+obstacles too (parking's sampled-start trajectory that backs into the spot), and the sound
+multi-step tube (the vehicle's ``tighten="tube"``).
 """
 from __future__ import annotations
 
@@ -47,6 +52,8 @@ SAMPLES_PER_DIM, SAMPLES_MIN, SAMPLES_MAX = 400, 1000, 8000
 NEURONS_PER_DIM, NEURONS_MIN, NEURONS_MAX = 8, 16, 64
 #: the least Q weight (relative to the largest)
 MIN_WEIGHT = 0.01
+#: identification rounds that grow the model (agents.abstraction.identify)
+GROW_ROUNDS = 2
 
 
 def auto_choices(task) -> dict:
@@ -73,10 +80,16 @@ def auto_choices(task) -> dict:
         "target": {"value": "delta", "rule": "the increment x+ - x"},
         "q_weights": {"value": q, "rule": f"(range / target width)^2 per coordinate, the largest "
                                           f"1, at least {MIN_WEIGHT}"},
-        "tracking": {"value": "waypoints" if obstacles else "target",
+        "tracking": {"value": "waypoints" if obstacles else "auto",
                      "rule": f"{len(task.obstacles)} obstacle(s): " + (
                          "the pursuit point along the exact plan" if obstacles
-                         else "the tube-MPC tracks the target, no cell path")},
+                         else "no cell path; the tube-MPC tracks the target where it reaches it "
+                              "on the model, else one long optimised nominal, its horizon found "
+                              "(agents.abstraction.identify)")},
+        "grow_rounds": {"value": GROW_ROUNDS,
+                        "rule": f"up to {GROW_ROUNDS} times twice the samples and neurons while "
+                                "eps exceeds the one-step input authority in every actuated "
+                                "dimension (agents.abstraction.identify)"},
         "planner": {"value": "exact" if obstacles else "none",
                     "rule": "A* over the input slice, geodesic heuristic" if obstacles
                     else "no obstacles: no cell path"},
@@ -96,7 +109,8 @@ def auto_config(task, **overrides) -> AgentConfig:
         samples=c["samples"]["value"], hidden=c["hidden"]["value"], target=c["target"]["value"],
         q_weights=c["q_weights"]["value"], tracking=c["tracking"]["value"],
         planner=c["planner"]["value"], horizon=20, reinit="always", tighten="safety",
-        tube="one_step", terminal_cost="lqr", guard_obstacles=True)
+        tube="one_step", terminal_cost="lqr", guard_obstacles=True,
+        model={"grow_rounds": c["grow_rounds"]["value"]})
     if c["planner"]["value"] == "exact":
         config = config.replace(planning={"slice": "input", "heuristic": "geodesic"})
     return config.replace(**overrides)

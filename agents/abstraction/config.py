@@ -40,6 +40,8 @@ class ModelConfig:
     target: str = "delta"               # "next_state" | "delta" | "acceleration"
     train_preset: str = "default"       # "default" | "paper"
     train_options: dict = field(default_factory=dict)
+    grow_rounds: int = 0                # learn again with 2 x samples and neurons while eps exceeds
+                                        # the one-step input authority (agents.abstraction.identify)
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,10 @@ class ControlConfig:
     alpha: float = 0.9                  # discount of the game (35)
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
-                                        # "trajectory" (agents.abstraction.control.trajectory)
+                                        # "trajectory" (agents.abstraction.control.trajectory) |
+                                        # "auto": "target" where it reaches the target on the
+                                        # model, else "trajectory" with its horizon found
+                                        # (agents.abstraction.identify)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
                                         # "one_step" E_i = W (reinit="always": certifies the next
