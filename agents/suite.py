@@ -76,6 +76,9 @@ BENCHMARKS = {
     "cartpole_balance": Benchmark(
         "cartpole_balance", "na_envs/CartpoleBalance-v0", {}, "reach_and_hold", {},
         "dm_control cartpole balance: hold the pole upright, the cart near the centre"),
+    "cartpole_swingup": Benchmark(
+        "cartpole_swingup", "na_envs/CartpoleSwingup-v0", {}, "reach_and_hold", {},
+        "dm_control cartpole swingup: swing the hanging pole up, then balance it"),
 }
 
 #: evaluate.py's "all": the paper's benchmarks (the others are opt-in by name)

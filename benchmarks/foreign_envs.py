@@ -27,7 +27,8 @@ from agents.results import _step_rates
 
 ENVS = {"pendulum-v1": "na_envs/WrappedPendulum-v0",
         "inverted-pendulum-v5": "na_envs/WrappedInvertedPendulum-v0",
-        "reacher-v5": "na_envs/Reacher-v0", "point-mass": "na_envs/PointMass-v0", "cartpole-balance": "na_envs/CartpoleBalance-v0"}
+        "reacher-v5": "na_envs/Reacher-v0", "point-mass": "na_envs/PointMass-v0",
+        "cartpole-balance": "na_envs/CartpoleBalance-v0", "cartpole-swingup": "na_envs/CartpoleSwingup-v0"}
 
 
 def run(name: str, seeds: int, episodes: int, overrides: dict) -> dict:

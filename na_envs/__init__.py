@@ -8,10 +8,10 @@
     na_envs/Parking-v0           highway-env parking (kinematic bicycle)  see na_envs.parking
     na_envs/Swingup-v0           dm_control pendulum swing-up (MuJoCo)    see na_envs.swingup
     na_envs/WrappedPendulum-v0, na_envs/WrappedInvertedPendulum-v0, na_envs/Reacher-v0,
-    na_envs/PointMass-v0, na_envs/CartpoleBalance-v0
+    na_envs/PointMass-v0, na_envs/CartpoleBalance-v0, na_envs/CartpoleSwingup-v0
                                  other simulators' envs through na_envs.wrap, with a task each
                                  (na_envs.foreign: Gymnasium Pendulum-v1, InvertedPendulum-v5,
-                                 Reacher-v5, dm_control point_mass easy and cartpole balance)
+                                 Reacher-v5, dm_control point_mass easy, cartpole balance and swingup)
 
 so both ``gymnasium.make("na_envs/Vehicle-v0")`` (after ``import na_envs``) and
 ``gymnasium.make("na_envs:na_envs/Vehicle-v0")`` work; kwargs (and ``max_episode_steps``) go
@@ -38,6 +38,7 @@ ENV_IDS = {
     "na_envs/Reacher-v0": ("na_envs.foreign:reacher", 100),
     "na_envs/PointMass-v0": ("na_envs.foreign:point_mass", 300),
     "na_envs/CartpoleBalance-v0": ("na_envs.foreign:cartpole_balance", 300),
+    "na_envs/CartpoleSwingup-v0": ("na_envs.foreign:cartpole_swingup", 1000),
 }
 
 for _env_id, (_entry_point, _steps) in ENV_IDS.items():

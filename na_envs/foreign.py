@@ -25,6 +25,12 @@ dm_control ``[qpos, qvel]``); success is reaching the target and holding it to t
   domain |x| <= 1.5 (the rail ends at 1.8), |angle| <= 0.5 rad, |x_dot| <= 3, |rate| <= 5;
   target |x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1; start 0.1 rad at rest, then
   |x| <= 0.2, |angle| <= 0.1, speeds <= 0.1.
+* ``na_envs/CartpoleSwingup-v0`` -- dm_control ``cartpole`` ``swingup`` (1000 steps of 0.01 s;
+  the pole starts hanging, angle pi): domain |x| <= 1.5, angle in [-0.6, pi + 0.7] (swinging up
+  through decreasing angles, room to pump around pi), |x_dot| <= 4, |rate| <= 10; target as
+  balance's (|x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1); start hanging at rest at
+  x = 0, then |x| <= 0.2, angle within 0.1 of pi, at rest. A non-monotone route: the force
+  (at most about 1 g on the cart) must pump energy.
 
 Each factory takes task overrides as keyword arguments (``build_task``'s, e.g. ``target=``).
 gymnasium, MuJoCo and dm_control are imported when the env is made.
@@ -65,6 +71,12 @@ TASKS = {
         target=([-0.5, -0.1, -1.0, -1.0], [0.5, 0.1, 1.0, 1.0]),
         initial_state=[0.0, 0.1, 0.0, 0.0],
         initial_box=([-0.2, -0.1, -0.1, -0.1], [0.2, 0.1, 0.1, 0.1]),
+        state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
+    "CartpoleSwingup": dict(
+        state_low=[-1.5, -0.6, -4.0, -10.0], state_high=[1.5, np.pi + 0.7, 4.0, 10.0],
+        target=([-0.5, -0.1, -1.0, -1.0], [0.5, 0.1, 1.0, 1.0]),
+        initial_state=[0.0, np.pi, 0.0, 0.0],
+        initial_box=([-0.2, np.pi - 0.1, 0.0, 0.0], [0.2, np.pi + 0.1, 0.0, 0.0]),
         state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
 }
 
@@ -114,5 +126,9 @@ def cartpole_balance(**task):
     return wrap(_dm_control("cartpole", "balance"), {**TASKS["CartpoleBalance"], **task})
 
 
+def cartpole_swingup(**task):
+    return wrap(_dm_control("cartpole", "swingup"), {**TASKS["CartpoleSwingup"], **task})
+
+
 __all__ = ["TASKS", "REACHER_GOAL", "wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
-           "point_mass", "cartpole_balance"]
+           "point_mass", "cartpole_balance", "cartpole_swingup"]

@@ -95,7 +95,7 @@ def test_auto_holds_a_foreign_pendulum_upright():
 
 
 @pytest.mark.parametrize("name", ["wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
-                                  "point_mass", "cartpole_balance"])
+                                  "point_mass", "cartpole_balance", "cartpole_swingup"])
 def test_foreign_envs_are_benchmarks_with_their_tasks(name):
     from agents.suite import get_benchmark
     from na_envs.foreign import TASKS
@@ -107,7 +107,7 @@ def test_foreign_envs_are_benchmarks_with_their_tasks(name):
     np.testing.assert_array_equal(task.state_high, TASKS[key]["state_high"])
     x, _ = env.reset(seed=0, options={"state": task.initial_state})
     np.testing.assert_allclose(x, task.initial_state, atol=1e-9)
-    assert env.spec.id == bench.env_id and env.spec.max_episode_steps in (100, 300)
+    assert env.spec.id == bench.env_id and env.spec.max_episode_steps in (100, 300, 1000)
     assert preset(name, "auto").data.samples == auto_choices(task)["samples"]["value"]
     env.close()
 

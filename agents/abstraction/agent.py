@@ -219,7 +219,8 @@ class AbstractionAgent:
     def _choose_tracking(self, record: dict) -> None:
         """``tracking="auto"`` (``identify``): keep target tracking where it reaches the target on
         the model, else a long nominal, the shortest of ``identify.horizons`` ending in the
-        target (else the one ending nearest it, in the stage cost's Q-norm)."""
+        target (else the one ending nearest it, in the stage cost's Q-norm; where none is
+        optimised at all, target tracking again)."""
         budget = identify.episode_budget(self.env)
         reached, steps = identify.model_reaches(self, budget)
         record["target_tracking_on_model"] = {"reached": reached, "steps": steps, "budget": budget}
@@ -244,12 +245,18 @@ class AbstractionAgent:
                 best = (N, gap, s)
             if ends:
                 break
-        N, _, s = best
-        if N != self.config.trajectory.horizon:
-            self.config = self.config.replace(trajectory={"horizon": N})
+        N, gap, s = best
+        if not np.isfinite(gap):        # no trajectory was optimised: back to target tracking
+            self.config = self.config.replace(tracking="target")
             self._build_controller()
-        self.trajectory = s
-        record["tracking"] = f"trajectory ({N} steps)"
+            self.trajectory = None
+            record["tracking"] = "target (no long nominal found)"
+        else:
+            if N != self.config.trajectory.horizon:
+                self.config = self.config.replace(trajectory={"horizon": N})
+                self._build_controller()
+            self.trajectory = s
+            record["tracking"] = f"trajectory ({N} steps)"
         self.report["trajectory"] = self._trajectory_summary()
         self.report["plan"] = self._plan_summary()
         self._report_diagnosis()
