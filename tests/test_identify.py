@@ -70,7 +70,8 @@ def test_auto_tracking_takes_a_long_nominal_where_the_mpc_cannot_pump_energy():
     long nominal is optimised at each horizon of the episode budget (here 400 steps: 50, 100,
     200) until one ends in the target, else the one ending nearest is kept."""
     env = gymnasium.make("na_envs/Swingup-v0", max_episode_steps=400)
-    cfg = _quick(preset("swingup", "auto"))
+    cfg = preset("swingup", "auto").replace(samples=2400, hidden=(48,), train_options={"epochs": 1000},
+                                             model={"grow_rounds": 0})
     assert cfg.control.tracking == "auto"
     agent = AbstractionAgent(env, cfg).learn(seed=0)
     rec = agent.report["identification"]
@@ -80,10 +81,24 @@ def test_auto_tracking_takes_a_long_nominal_where_the_mpc_cannot_pump_energy():
     chosen = agent.config.trajectory.horizon
     assert agent.config.control.tracking == "trajectory" and rec["tracking"] == f"trajectory ({chosen} steps)"
     assert agent.trajectory is not None and agent.trajectory.horizon == chosen
+    assert np.isfinite(min(t["end_distance"] for t in tried))
     if not any(t["ends_in_target"] for t in tried):
         assert chosen == min(tried, key=lambda t: t["end_distance"])["horizon"]
     else:
         assert tried[-1]["ends_in_target"] and chosen == tried[-1]["horizon"]
+
+
+def test_auto_tracking_goes_back_to_the_target_where_no_long_nominal_is_optimised():
+    """A coarse swing-up model (300 epochs): every long nominal is infeasible, so the agent
+    tracks the target again instead of keeping a failed trajectory."""
+    env = gymnasium.make("na_envs/Swingup-v0", max_episode_steps=400)
+    agent = AbstractionAgent(env, _quick(preset("swingup", "auto"))).learn(seed=0)
+    rec = agent.report["identification"]
+    if all(not np.isfinite(t["end_distance"]) for t in rec["trajectory_horizons"]):
+        assert rec["tracking"] == "target (no long nominal found)"
+        assert agent.config.control.tracking == "target" and agent.trajectory is None
+    else:
+        assert agent.config.control.tracking == "trajectory"
 
 
 def test_a_coarse_model_is_learned_again_larger():
