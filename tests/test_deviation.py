@@ -206,3 +206,39 @@ def test_the_controller_keeps_a_failed_resolve_on_the_certified_plan_with_the_ga
     assert not ctrl.contains(x)
     u, info = ctrl.step(x)
     assert info.status == Status.FALLBACK_SHIFTED and not info.certified
+
+
+def test_a_resolve_not_solved_as_posed_gives_way_to_the_certified_plan():
+    """With the deviation tube a shortened re-solve is not certified, the previous OPTIMAL plan's
+    next step is while x is in its tube: the controller takes that step (certified, K_e acting);
+    without a plan step left, or out of its tube, it takes the shortened plan (uncertified)."""
+    from agents.abstraction.control.controller import HybridController
+    from agents.abstraction.control.status import Status
+
+    net, cx, K = _kink_case()
+    eps = np.array([0.005, 0.005])
+    x0, x_ref = np.array([0.48, 0.0]), np.array([0.5, 0.0])
+    mpc = _tube_mpc(net, cx, eps, K, deviation=True)
+    ctrl = HybridController(mpc, reinit="always")
+    ctrl.set_transition(locate=cx.locate, x_ref=x_ref)
+    solve, calls = mpc.solve_sequence, []
+
+    def shortened_after_the_first(*args, **kwargs):
+        calls.append(1)
+        sol = solve(*args, **kwargs)
+        if len(calls) > 1:
+            sol.status = Status.SHORT_HORIZON
+        return sol
+
+    mpc.solve_sequence = shortened_after_the_first
+    u, info = ctrl.step(x0)
+    assert info.status == Status.OPTIMAL and info.certified
+    plan = info.solution
+    x = net.forward(np.concatenate([x0, u]))
+    u, info = ctrl.step(x)
+    assert info.status == Status.FALLBACK_SHIFTED and info.certified
+    assert np.allclose(info.x_bar, plan.x_bar[1]) and np.allclose(u, plan.u_bar[1] - K @ (x - plan.x_bar[1]))
+    # out of the plan's tube: the shortened plan is taken, and not counted as certified
+    far = plan.x_bar[2] + 2 * plan.tube_halfwidth[2] + 1e-3
+    _, info = ctrl.step(far)
+    assert info.status == Status.SHORT_HORIZON and not info.certified

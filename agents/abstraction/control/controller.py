@@ -31,7 +31,8 @@ Scheme (tube-MPC with a propagated nominal):
   network-deviation bound (``TubeMPC(deviation=...)``, ``reinit="always"``) also a step of the
   shifted previous plan (FALLBACK_SHIFTED) of an OPTIMAL solution while x lies in its tube: that
   plan's stage-wise tube holds along all its steps under u = u_bar_k - K_e (x - x_bar_k)
-  (``model.deviation``), so K_e acts there and the plan stays a certified fallback.
+  (``model.deviation``), so K_e acts there and the plan stays a certified fallback; such a step
+  is also taken instead of a new solution that is not solved as posed (shortened, relaxed).
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
 scheme), ``modes`` (an explicit sequence, truncated/extended with its last mode to the horizon),
@@ -197,6 +198,15 @@ class HybridController:
                                           current_mode=cur)
         return sol
 
+    def _shift_certified(self, x) -> bool:
+        """With the network-deviation tube: whether the last plan was solved as posed, has a next
+        step, and x lies in its tube there -- its next step is then certified (module docstring),
+        and is preferred to a new plan that is not (shortened, relaxed)."""
+        p, k = self.plan, self._plan_step + 1
+        return bool(self.mpc.deviation is not None and p is not None and p.status == Status.OPTIMAL
+                    and p.u_bar is not None and k < len(p.u_bar) and p.tube_halfwidth is not None
+                    and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol))
+
     def _without_solution(self, x):
         """(status, u_bar, mode) when neither a solution nor a shifted plan exists: the
         best-effort QP, the stabilising gain, or the hold (module docstring). ``u_bar`` is applied
@@ -288,7 +298,9 @@ class HybridController:
             self.reinits += 1
         qp_it = sol.qp_iterations
         certified = False
-        if sol.ok:
+        # a new plan not solved as posed gives way to the next step of a certified plan
+        declined = sol.ok and sol.status != Status.OPTIMAL and self._shift_certified(x)
+        if sol.ok and not declined:
             status = sol.status
             certified = status == Status.OPTIMAL
             self.plan, self._plan_step = sol, 0
@@ -327,9 +339,9 @@ class HybridController:
         self.saturations += saturated
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
                         np.array(u_bar, float), np.array(box, float), saturated, reinit,
-                        time.perf_counter() - t0, sol.horizon if sol.ok else 0,
-                        bool(sol.ok and sol.terminal_reached and sol.horizon <= 1), qp_it, sol,
-                        certified)
+                        time.perf_counter() - t0, sol.horizon if sol.ok and not declined else 0,
+                        bool(sol.ok and not declined and sol.terminal_reached and sol.horizon <= 1),
+                        qp_it, sol, certified)
         # propagate the nominal and its error set
         if x_next is None:
             self.x_bar = None
