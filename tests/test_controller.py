@@ -271,3 +271,39 @@ def test_a_propagated_nominal_not_solved_as_posed_is_re_solved_from_the_measured
     _, info = ctrl.step(ctrl.x_bar.copy())
     assert info.status == "relaxed" and not info.certified and not info.reinitialised
     assert np.allclose(info.x_bar, x_bar_before)
+
+
+@pytest.mark.parametrize("sound", [True, False])
+def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound):
+    """Every cell row tightened (``sound_plan=True``): a new solution that is only shortened gives
+    way to the previous OPTIMAL plan's next step, certified while x is in its tube, with K_e
+    acting; without a sound plan the shortened solution is taken and is not certified."""
+    from agents.abstraction.control.status import Status
+
+    mode, mpc = make(N=12)
+    term = terminal_box([0.4, -0.05], [0.6, 0.05])
+    ctrl = HybridController(mpc, sound_plan=sound)
+    ctrl.set_transition(modes=[mode], terminal=term, x_ref=[0.5, 0.0])
+    x = np.array([0.3, 0.0])
+    u, first = ctrl.step(x)
+    assert first.status == "optimal" and first.certified
+    plan, solve = first.solution, mpc.solve
+
+    def shortened(*args, **kwargs):
+        sol = solve(*args, **kwargs)
+        sol.status = Status.SHORT_HORIZON
+        return sol
+
+    mpc.solve = shortened
+    A, B, c = affine_map_of(mode)
+    x = A @ x + B @ u + c + np.array([0.001, -0.001])      # inside the plan's tube (|w| <= eps)
+    u, info = ctrl.step(x)
+    if sound:
+        assert info.status == "fallback_shifted" and info.certified
+        assert np.allclose(u, plan.u_bar[1] - ctrl._gain(mode) @ (x - plan.x_bar[1]))
+    else:
+        assert info.status == "short_horizon" and not info.certified
+
+
+def affine_map_of(mode):
+    return mode.A, mode.B, mode.c

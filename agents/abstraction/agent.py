@@ -585,7 +585,8 @@ class AbstractionAgent:
             if ctl.best_effort else None
         self._controller = HybridController(
             self.mpc, reinit=ctl.reinit, best_effort=best_effort,
-            predict=lambda x, u: self.network.forward(np.concatenate([x, u])))
+            predict=lambda x, u: self.network.forward(np.concatenate([x, u])),
+            sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"))
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
         ratio = cfg.planning.position_weight_ratio

@@ -27,12 +27,14 @@ Scheme (tube-MPC with a propagated nominal):
   the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
   re-initialised at the next step.  Never raises.
 * Saturation: u is clipped to [u_low, u_high]; ``saturations`` counts the steps where it happened.
-* Certified steps (``StepInfo.certified``): the QP was solved as posed (OPTIMAL); with the MPC's
-  network-deviation bound (``TubeMPC(deviation=...)``, ``reinit="always"``) also a step of the
-  shifted previous plan (FALLBACK_SHIFTED) of an OPTIMAL solution while x lies in its tube: that
-  plan's stage-wise tube holds along all its steps under u = u_bar_k - K_e (x - x_bar_k)
-  (``model.deviation``), so K_e acts there and the plan stays a certified fallback; such a step
-  is also taken instead of a new solution that is not solved as posed (shortened, relaxed).
+* Certified steps (``StepInfo.certified``): the QP was solved as posed (OPTIMAL); with a sound
+  plan (``sound_plan``: the MPC's network-deviation bound, ``TubeMPC(deviation=...)``, or every
+  cell row tightened with the stage-wise tube) also a step of the shifted previous plan
+  (FALLBACK_SHIFTED) of an OPTIMAL solution while x lies in its tube: that plan's stage-wise tube
+  holds along all its steps under u = u_bar_k - K_e (x - x_bar_k) (``model.deviation``; the
+  classical tube-MPC argument where every row is tightened), so K_e acts there and the plan stays
+  a certified fallback; such a step is also taken instead of a new solution that is not solved
+  as posed (shortened, relaxed).
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
 scheme), ``modes`` (an explicit sequence, truncated/extended with its last mode to the horizon),
@@ -87,11 +89,15 @@ class HybridController:
     best_effort: TubeMPCs (the same weights and boxes; a one-step tube or none) for the best-effort
     mode, tried in turn, or None (module docstring). predict: the model x+ = f(x, u) (the
     network), with which the best-effort input is checked one step ahead against the domain.
+    sound_plan: whether an OPTIMAL plan's stage-wise tube holds along all its steps (default:
+    with the MPC's network-deviation bound; the caller also sets it where every cell row is
+    tightened), so that its later steps are certified while x is in their tube.
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
-                 best_effort: TubeMPC | list | None = None, predict: Callable | None = None):
+                 best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
+                 sound_plan: bool | None = None):
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         if mpc.deviation is not None and reinit != "always":
@@ -118,6 +124,9 @@ class HybridController:
         self.tube_tol = tube_tol
         self.best_effort = [best_effort] if isinstance(best_effort, TubeMPC) else best_effort
         self.predict = predict
+        # whether a plan solved as posed keeps its stage-wise tube along all its steps: with the
+        # network-deviation bound, or with every cell row tightened (the caller says which)
+        self.sound_plan = mpc.deviation is not None if sound_plan is None else bool(sound_plan)
         self._goal: dict = {}
         self._AK: dict = {}                   # mode key -> A - B K_e
         self._W = np.diag(mpc.eps)            # generators of W
@@ -199,11 +208,11 @@ class HybridController:
         return sol
 
     def _shift_certified(self, x) -> bool:
-        """With the network-deviation tube: whether the last plan was solved as posed, has a next
+        """With a sound plan (``sound_plan``): whether the last plan was solved as posed, has a next
         step, and x lies in its tube there -- its next step is then certified (module docstring),
         and is preferred to a new plan that is not (shortened, relaxed)."""
         p, k = self.plan, self._plan_step + 1
-        return bool(self.mpc.deviation is not None and p is not None and p.status == Status.OPTIMAL
+        return bool(self.sound_plan and p is not None and p.status == Status.OPTIMAL
                     and p.u_bar is not None and k < len(p.u_bar) and p.tube_halfwidth is not None
                     and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol))
 
@@ -328,7 +337,7 @@ class HybridController:
                     self.E = np.zeros((self.mpc.n, 0))
                 # with the deviation bound the plan's stage-wise tube holds along the whole plan
                 # (model.deviation): u = u_bar_k - K (x - x_bar_k) keeps x in x_bar_k + E_k
-                certified = self.mpc.deviation is not None and p.status == Status.OPTIMAL and \
+                certified = self.sound_plan and p.status == Status.OPTIMAL and \
                     bool(np.all(np.abs(x - p.x_bar[k]) <= box + self.tube_tol))
             else:
                 status, u_bar, md = self._without_solution(x)
