@@ -233,3 +233,30 @@ def test_closed_loop_refinement_adds_the_visited_transitions_and_relearns():
     assert 0.0 <= history[1]["coverage"] <= 1.0
     with pytest.raises(ValueError, match="rounds >= 1"):
         agent.refine_error_bound(rounds=0)
+
+
+def test_model_validity_ignores_region_faces_and_catches_neuron_facets(pendulum_agent):
+    """Crossing a target face keeps the network's affine map (a region face splits cells without
+    changing the pattern), so the step's model stays valid; crossing a neuron's hyperplane does
+    not."""
+    _, agent, _ = pendulum_agent
+    nn = agent.network.n_neurons
+    cell = agent.complex.locate(np.r_[agent.x_goal, agent.u_ref])
+    P, bits = cell.polytope, np.asarray(cell.facet_bits)
+    z0 = np.asarray(P.chebyshev_ball()[0], float)
+    checked = set()
+    for r, bit in enumerate(bits):
+        a = P.A[r] / np.linalg.norm(P.A[r])
+        z = z0 + ((P.b[r] - P.A[r] @ z0) / np.linalg.norm(P.A[r]) + 1e-4) * a    # across row r
+        others = np.delete(np.arange(len(bits)), r)
+        inside_d = np.all((z >= agent.complex.lower) & (z <= agent.complex.upper))
+        if not np.all(P.A[others] @ z <= P.b[others]) or not inside_d:
+            continue
+        if bit >= nn:
+            assert agent._in_cell(cell.key, z) and np.array_equal(
+                agent.network.pattern(z), agent.network.pattern(z0))
+            checked.add("region")
+        elif bit >= 0:
+            assert not agent._in_cell(cell.key, z)
+            checked.add("neuron")
+    assert "neuron" in checked and ("region" in checked or not np.any(bits >= nn))

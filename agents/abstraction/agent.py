@@ -831,9 +831,16 @@ class AbstractionAgent:
             self._tracker.start(x0, u_init=None if s is None or not s.ok else s.u_bar)
 
     def _in_cell(self, key: str, z, tol: float = 1e-7) -> bool:
-        """Whether z lies in the (closed) cell ``key``: the model-validity check of one step."""
+        """Whether z lies in the affine region of cell ``key``: its (closed) polytope's rows from
+        neurons and domain walls, the model-validity check of one step. A region face (target,
+        obstacle) splits cells without changing the network's affine map, so crossing one keeps
+        the model valid."""
         cell = self.complex.cell(key_pattern(key))
-        return cell is not None and bool(cell.polytope.contains(z, tol=tol))
+        if cell is None:
+            return False
+        P, bits = cell.polytope, np.asarray(cell.facet_bits)
+        rows = bits < self.network.n_neurons                  # neurons; -1: the domain walls
+        return bool(np.all(P.A[rows] @ np.asarray(z, float) <= P.b[rows] + tol))
 
     def episode_log(self) -> list:
         """The per-step record of the current episode (see module docstring)."""
