@@ -47,6 +47,9 @@ with fewer steps left than the tracker re-optimises over (``horizon``), while th
 outside the target, is replaced by a new one optimised from the state (sampled starts included):
 the tube-MPC then takes over in the target only (parking: a car that has not made it into the
 spot when its 60 steps run out tries a new manoeuvre instead of the short-horizon MPC's).
+"auto" chooses between "target" and "trajectory" after learning (``agents.abstraction.identify``:
+target tracking where it reaches the target on the model, else a long nominal with its horizon
+found); ``learn`` replaces the config by the choice.
 
 ``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
