@@ -94,11 +94,11 @@ def test_auto_tracking_goes_back_to_the_target_where_no_long_nominal_is_optimise
     env = gymnasium.make("na_envs/Swingup-v0", max_episode_steps=400)
     agent = AbstractionAgent(env, _quick(preset("swingup", "auto"))).learn(seed=0)
     rec = agent.report["identification"]
-    if all(not np.isfinite(t["end_distance"]) for t in rec["trajectory_horizons"]):
-        assert rec["tracking"] == "target (no long nominal found)"
-        assert agent.config.control.tracking == "target" and agent.trajectory is None
-    else:
-        assert agent.config.control.tracking == "trajectory"
+    assert not rec["target_tracking_on_model"]["reached"]
+    assert rec["trajectory_horizons"] and all(
+        t["status"] == "infeasible" and not np.isfinite(t["end_distance"]) for t in rec["trajectory_horizons"])
+    assert rec["tracking"] == "target (no long nominal found)"
+    assert agent.config.control.tracking == "target" and agent.trajectory is None and agent._tracker is None
 
 
 def test_a_coarse_model_is_learned_again_larger():
