@@ -4,6 +4,7 @@ import pytest
 
 from agents.abstraction.control.controller import HybridController
 from agents.abstraction.control.minimax import robust_gain
+from agents.abstraction.control.tube import affine_map
 from agents.abstraction.control.tube_mpc import TubeMPC, terminal_box, terminal_from_mode
 from tests._control_fixtures import Mode, box, double_integrator
 
@@ -295,7 +296,7 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound):
         return sol
 
     mpc.solve = shortened
-    A, B, c = affine_map_of(mode)
+    A, B, c = affine_map(mode)
     x = A @ x + B @ u + c + np.array([0.001, -0.001])      # inside the plan's tube (|w| <= eps)
     u, info = ctrl.step(x)
     if sound:
@@ -303,7 +304,3 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound):
         assert np.allclose(u, plan.u_bar[1] - ctrl._gain(mode) @ (x - plan.x_bar[1]))
     else:
         assert info.status == "short_horizon" and not info.certified
-
-
-def affine_map_of(mode):
-    return mode.A, mode.B, mode.c
