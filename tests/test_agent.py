@@ -192,6 +192,37 @@ def test_every_episode_starts_from_the_learned_route(pendulum_agent):
     assert agent.route.regions == regions and agent.route.replans == 0 and regions
 
 
+def test_warm_up_pays_the_first_use_of_cells_offline(pendulum_agent):
+    """warm_up runs the controller on the model from the initial set: the gains it needs are
+    computed then, so the same closed loop afterwards computes none, and the log is left empty."""
+    from agents.abstraction import identify
+    _, agent, _ = pendulum_agent
+    assert agent.report["warm_up"]["starts"] >= 1
+    agent._gains.clear()
+    agent._build_controller()                 # fresh caches: nothing known about any cell
+    out = agent.warm_up()
+    assert out["steps"] and all(k >= 1 for k in out["steps"]) and agent.episode_log() == []
+    known = dict(agent._gains)
+    assert known                              # the warm-up computed the gains it met
+    identify.model_reaches(agent, identify.episode_budget(agent.env))
+    assert agent._gains == known              # the same closed loop needs no new one
+
+
+def test_resizing_to_the_same_tube_keeps_the_controller(pendulum_agent):
+    _, agent, _ = pendulum_agent
+    bound = np.asarray(agent.report["disturbance_bound"], float)
+    ctrl = agent._controller
+    agent.set_disturbance_bound(bound)
+    assert agent._controller is ctrl
+    try:
+        agent.set_disturbance_bound(bound + 0.01)
+        assert agent._controller is not ctrl
+        assert np.allclose(agent.epsilon, agent.config.error_bound.safety_factor
+                           * np.asarray(agent.report["error_heldout"]["max"]) + bound + 0.01)
+    finally:
+        agent.set_disturbance_bound(bound)
+
+
 def test_preflight_diagnosis_passes_then_fails_when_eps_exceeds_the_input_authority(pendulum_agent):
     from agents.abstraction.control.status import CERTIFIED
     env, agent, _ = pendulum_agent

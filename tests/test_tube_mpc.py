@@ -203,6 +203,34 @@ def test_pwa_mode_sequence_reaches_goal_several_cells_away():
     assert {"cell0", "cell1", "cell2", "cell3"} <= visited
 
 
+def test_mode_iterations_bound_the_iteration_qps():
+    """solve_sequence(max_iter=k) runs at most k QPs of the mode-sequence iteration, and the
+    controller's ``mode_iterations`` is what it passes."""
+    from agents.abstraction.control.controller import HybridController
+
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=25,
+                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
+                  gain=K)
+    x, goal = np.array([-1.7, 0.0]), np.array([1.5, 0.0])
+    term = terminal_box(goal - 0.05, goal + 0.05)
+    full = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, shortcut=False)
+    assert full.ok and full.mode_iterations > 1        # the modes change at least once
+    one = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, shortcut=False, max_iter=1)
+    assert one.mode_iterations == 1 and one.ok
+    ctrl = HybridController(mpc, mode_iterations=1)
+    ctrl.set_transition(locate=locate, terminal=term, x_ref=goal)
+    assert ctrl.step(x)[1].solution.mode_iterations == 1
+    with pytest.raises(ValueError, match="mode_iterations"):
+        HybridController(mpc, mode_iterations=0)
+
+
 @pytest.mark.parametrize("with_terminal", [True, False])
 def test_mode_sequence_shortcut_gives_the_iterations_result(with_terminal):
     """solve_sequence's shortcut (the final QP of the initial modes, accepted when no cell or

@@ -180,6 +180,7 @@ class AbstractionAgent:
         self.route = None               # WaypointRoute, built with the controller
         self.plan = self.bco = self.guided = None
         self.restarts = 0               # per episode: new trajectories (trajectory.restart)
+        self._refining = False          # inside refine_error_bound's re-learning (no warm-up)
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False, data=None,
@@ -212,12 +213,40 @@ class AbstractionAgent:
             self.config = bigger.replace(tracking=self.config.control.tracking)
         if auto:
             self._choose_tracking(record)
-        if data is None and self.config.error_bound.closed_loop_rounds > 0:
+        refined = data is None and self.config.error_bound.closed_loop_rounds > 0
+        if refined:                                  # warms up at its end
             self.refine_error_bound(self.config.error_bound.closed_loop_rounds,
                                     self.config.error_bound.closed_loop_episodes, progress=progress)
         if record is not None:
             self.report["identification"] = record
+        if not (refined or self._refining):
+            self.warm_up()
         return self
+
+    def warm_up(self) -> dict:
+        """Offline, what a cell costs on its first use in the controller -- its polytope, its
+        minimax gain (35)-(49) and its network-deviation margins (one LP per neuron) -- instead of
+        in a control step: the controller runs in closed loop on the network
+        (``identify.model_reaches``) from the task's initial state and, with target or waypoint
+        tracking, the low and high corners of its initial box, each for the episode's step budget
+        or until the target. The cells, gains and margins are kept (they do not depend on eps);
+        the nominal, the tube and the log are reset. ``control.warm_up=False`` skips it. Returns,
+        and keeps in ``report["warm_up"]``: starts, steps, seconds."""
+        if not self.config.control.warm_up:
+            return {}
+        t0 = time.perf_counter()
+        task = self.task
+        starts = [np.asarray(task.initial_state, float)]
+        box = getattr(task, "initial_box", None)
+        if box is not None and self._tracker is None:    # a trajectory re-optimised per start: no
+            starts += [np.asarray(box.low, float), np.asarray(box.high, float)]
+        budget = identify.episode_budget(self.env)
+        steps = [identify.model_reaches(self, budget, x0)[1] for x0 in starts]
+        self._controller.reset()
+        self._log = []
+        out = {"starts": len(starts), "steps": steps, "seconds": time.perf_counter() - t0}
+        self.report["warm_up"] = out
+        return out
 
     def _choose_tracking(self, record: dict) -> None:
         """``tracking="auto"`` (``identify``): keep target tracking where it reaches the target on
@@ -366,6 +395,19 @@ class AbstractionAgent:
                              f"{rounds}, {episodes}")
         base_source = self._data[3]
         history = []
+        self._refining = True                 # the re-learning below warms up once, at the end
+        try:
+            self._refine_rounds(rounds, episodes, level, progress, base_source, history)
+        finally:
+            self._refining = False
+        self.report["closed_loop_refinement"] = history
+        self.warm_up()
+        return history
+
+    def _refine_rounds(self, rounds, episodes, level, progress, base_source, history) -> None:
+        """The rounds of :meth:`refine_error_bound`, appended to ``history``."""
+        from agents.evaluation import initial_states, run_episode
+
         for r in range(rounds + 1):           # the last round measures only
             starts = initial_states(self.env, episodes + 1, seed=10_000 * (self.seed + 1) + r)[1:]
             recs = [run_episode(self.env, self, seed=10_000 * (self.seed + 1) + 100 * r + k,
@@ -386,8 +428,6 @@ class AbstractionAgent:
             self.learn(self.seed, progress, data=(np.vstack([X, Xc[keep]]), np.vstack([U, Uc[keep]]),
                                                   np.vstack([Xn, Xnc[keep]])),
                        data_source=f"{base_source} + closed-loop transitions")
-        self.report["closed_loop_refinement"] = history
-        return history
 
     def _error_bound_statement(self, n_heldout: int, n_training: int, source: str) -> dict:
         """What eps means (DESIGN.md, "eps"): per state dimension the largest error on N held-out
@@ -444,7 +484,8 @@ class AbstractionAgent:
         restarted afterwards: a start off the route would re-plan it)."""
         x_ref, u_ref = self._reference(x0)
         self.route.restart()
-        ctrl = HybridController(self.mpc, reinit=self.config.control.reinit)
+        ctrl = HybridController(self.mpc, reinit=self.config.control.reinit,
+                                mode_iterations=self.config.control.mode_iterations)
         ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
                             u_ref=u_ref)
         info = ctrl.step(x0)[1]
@@ -534,14 +575,19 @@ class AbstractionAgent:
         if bound.shape != (self.task.n_state,) or np.any(bound < 0) or not np.all(np.isfinite(bound)):
             raise ValueError(f"disturbance bound must be {self.task.n_state} finite numbers >= 0, got {bound}")
         err = np.asarray(self.report["error_heldout"]["max"], float)
-        self.epsilon = self.config.error_bound.safety_factor * err + bound
+        epsilon = self.config.error_bound.safety_factor * err + bound
+        same = self._controller is not None and np.array_equal(epsilon, self.epsilon)
+        self.epsilon = epsilon
         self.report["epsilon"], self.report["disturbance_bound"] = self.epsilon.tolist(), bound.tolist()
+        if same:                                            # the tube is already this size
+            return
         self._build_controller()
         if self.trajectory is not None and self.trajectory.ok:   # its tube was for the old eps
             s = self.trajectory
             self.trajectory = self._tracker.optimise(s.x_bar[0], u_init=s.u_bar)
             self.report["trajectory"] = self._trajectory_summary()
         self._report_diagnosis()
+        self.warm_up()
 
     def _build_controller(self):
         """Weights, per-cell minimax gains, the safety policy, the tube-MPC and the hybrid
@@ -589,7 +635,8 @@ class AbstractionAgent:
         self._controller = HybridController(
             self.mpc, reinit=ctl.reinit, best_effort=best_effort,
             predict=lambda x, u: self.network.forward(np.concatenate([x, u])),
-            sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"))
+            sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"),
+            mode_iterations=ctl.mode_iterations)
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
         ratio = cfg.planning.position_weight_ratio
@@ -888,6 +935,8 @@ class AbstractionAgent:
         agent.route.set_plan(agent.active_plan)
         if (d / "trajectory.npz").exists():
             agent.trajectory = agent._load_trajectory(d / "trajectory.npz")
+        agent._precompute_gains(agent.active_plan)
+        agent.warm_up()
         return agent
 
     def _load_trajectory(self, path) -> MPCSolution:

@@ -119,6 +119,11 @@ class ControlConfig:
                                         # "auto": "target" where it reaches the target on the
                                         # model, else "trajectory" with its horizon found
                                         # (agents.abstraction.identify)
+    mode_iterations: int = 3            # most QPs of the mode-sequence iteration per step
+                                        # (control/tube_mpc.py, solve_sequence)
+    warm_up: bool = True                # after learning, run the controller on the model from
+                                        # the initial set: cells, gains and margins offline
+                                        # (AbstractionAgent.warm_up)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
                                         # "one_step" E_i = W (reinit="always": certifies the next

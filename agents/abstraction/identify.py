@@ -61,12 +61,12 @@ def episode_budget(env) -> int:
     return int(steps) if steps else DEFAULT_BUDGET
 
 
-def model_reaches(agent, budget: int) -> tuple[bool, int]:
-    """Run ``agent`` (its controller as configured) in closed loop on its own network from the
-    task's initial state for up to ``budget`` steps: (reached the target, steps run). Leaving the
-    domain ends the run unreached."""
+def model_reaches(agent, budget: int, x0=None) -> tuple[bool, int]:
+    """Run ``agent`` (its controller as configured) in closed loop on its own network from ``x0``
+    (default the task's initial state) for up to ``budget`` steps: (reached the target, steps
+    run). Leaving the domain ends the run unreached."""
     task = agent.task
-    x = np.asarray(task.initial_state, float)
+    x = np.asarray(task.initial_state if x0 is None else x0, float)
     low, high = np.asarray(task.state_low, float), np.asarray(task.state_high, float)
     for t in range(budget):
         u, _ = agent.predict(x, episode_start=t == 0)

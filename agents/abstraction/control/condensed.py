@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .qp import DenseQP
+from .tube import mode_key
 
 
 @dataclass
@@ -66,167 +67,116 @@ class CondensedQP:
     deviation: np.ndarray           # (Nt, n) network-deviation bound added to W per step
 
 
-def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
+def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> CondensedQP:
     """The condensed QP of ``mpc`` (a TubeMPC) over ``modes`` (module docstring); ``Zfix``: the
-    fixed tube's generators, or None for the stage-wise / one-step tube."""
+    fixed tube's generators, or None for the stage-wise / one-step tube; ``keys``: the modes'
+    keys (default computed)."""
+    if keys is None:
+        keys = tuple(mode_key(md) for md in modes)
     n, m = mpc.n, mpc.m
     Nt = len(modes)
-    maps = [mpc._map(md) for md in modes]
     Ks = [mpc.gain(md) for md in modes]
     joint_T = terminal is not None and terminal.joint
     nu = Nt * m + (m if joint_T else 0)
     nv = nu + (1 if (soft and terminal is not None) else 0)
-    # prediction x_i = S_i x0 + T_i v + d_i
-    S = np.zeros((Nt + 1, n, n)); T = np.zeros((Nt + 1, n, nv)); d = np.zeros((Nt + 1, n))
-    S[0] = np.eye(n)
-    # error propagation Phi_i (applied to E_0) and W-part generators
-    Phi = np.zeros((Nt + 1, n, n)); Phi[0] = np.eye(n)
-    Wg = [np.zeros((n, 0))]
-    W = np.diag(mpc.eps)
-    dev = np.zeros((Nt, n))      # network-deviation bound per step (``mpc.deviation``)
-    for i, (A, B, c) in enumerate(maps):
-        if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
-            raise ValueError(f"mode {i} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
-                             f"({n},{n}), ({n},{m}), ({n},)")
-        S[i + 1] = A @ S[i]
-        T[i + 1] = A @ T[i]
-        T[i + 1][:, i * m:(i + 1) * m] += B
-        d[i + 1] = A @ d[i] + c
-        AK = A - B @ Ks[i]
-        Phi[i + 1] = AK @ Phi[i]
-        if mpc.tube == "one_step":
-            Wg.append(W)
-            continue
-        Wi = W
-        if mpc.deviation is not None:   # the network's departure from sigma_i's map on sigma_i + E_i
-            dev[i] = mpc.deviation.bound(modes[i], np.vstack([Wg[i], -Ks[i] @ Wg[i]]))
-            Wi = np.diag(mpc.eps + dev[i])
-        Wg.append(np.hstack([AK @ Wg[i], Wi]))
-    # cost
-    # linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref: the references stay out of the cache key
-    Hc = np.zeros((nv, nv)); Fx = np.zeros((nv, n)); fc = np.zeros(nv)
-    Fr = np.zeros((nv, n)); Fu = np.zeros((nv, m))
+    Mr, PW, dev = mpc.recursions.get(mpc, modes, keys)
+    nz = n + nv + 1
+    M = np.zeros((Nt + 1, n, nz))            # [S_i | T_i | d_i] with the QP's extra columns
+    M[:, :, :n + Nt * m] = Mr[:, :n, :-1]
+    M[:, :, -1] = Mr[:, :n, -1]
+    S, T, d = M[:, :, :n], M[:, :, n:n + nv], M[:, :, -1]
+    Phi, Wpad = PW[:, :, :n], PW[:, :, n:]
+    # cost (33) over steps 1..Nt (weight Q, P at Nt): the Gram sum_i M_i' W_i M_i holds the
+    # quadratic terms in v (T'WT), v x x0 (T'WS), v (T'Wd) and those free of v (S'WS, S'Wd,
+    # d'Wd); sum_i M_i' W_i the terms in x_ref. Linear term f = Fx x0 + fc + Fr x_ref + Fu u_ref:
+    # the references stay out of the cache key.
+    Wt = np.empty((Nt, n, n)); Wt[:] = mpc.Q; Wt[-1] = mpc.P
+    Ms = M[1:]
+    gram = Ms.reshape(-1, nz).T @ np.matmul(Wt, Ms).reshape(-1, nz)
+    MW = np.einsum("iak,iab->kb", Ms, Wt)
+    sT = slice(n, n + nv)
+    Hc, Fx, fc, Fr = gram[sT, sT].copy(), gram[sT, :n].copy(), gram[sT, -1].copy(), -MW[sT]
+    Fu = np.zeros((nv, m))
     # constant part of J (33): sum_i ||S_i x0 + d_i - x_r||^2_{W_i}, as a quadratic in (x0, x_r)
-    cSS = np.zeros((n, n)); cSd = np.zeros(n); cSW = np.zeros((n, n)); cdW = np.zeros(n)
-    cdd = 0.0
-    for i in range(1, Nt + 1):
-        Wt = mpc.P if i == Nt else mpc.Q
-        TW = T[i].T @ Wt
-        Hc += TW @ T[i]
-        Fx += TW @ S[i]
-        fc += TW @ d[i]
-        Fr -= TW
-        SW = S[i].T @ Wt
-        cSS += SW @ S[i]; cSd += SW @ d[i]; cSW += SW
-        dW = Wt @ d[i]
-        cdW += dW; cdd += float(d[i] @ dW)
+    cSS, cSd, cSW, cdd = gram[:n, :n], gram[:n, -1], MW[:n], float(gram[-1, -1])
+    cdW = np.einsum("iab,ib->a", Wt, Ms[:, :, -1])
     cWsum = (Nt - 1) * mpc.Q + mpc.P
-    for i in range(Nt + (1 if joint_T else 0)):
-        sl = slice(i * m, (i + 1) * m)
-        Hc[sl, sl] += mpc.R
-        Fu[sl] -= mpc.R
+    Rblk, Rstack = mpc.input_weights(Nt + (1 if joint_T else 0))
+    Hc[:nu, :nu] += Rblk
+    Fu[:nu] -= Rstack
     if nv > nu:
         Hc[nu, nu] += mpc.soft_weight
         fc[nu] += 0.5 * mpc.soft_weight
     Hc, Fx, fc, Fr, Fu = 2 * Hc, 2 * Fx, 2 * fc, 2 * Fr, 2 * Fu
     # constraints: rows (Gx_row, Gu_row) per step with tightening directions C (rows x n)
     lb = np.full(nv, -np.inf); ub = np.full(nv, np.inf)
-    lb_dirs = []  # (var index, K row, step) for input bounds
-    I = np.eye(n)
-    fin_hi, fin_lo = np.isfinite(mpc.x_high), np.isfinite(mpc.x_low)
-    domain = (np.vstack([I[fin_hi], -I[fin_lo]]), np.zeros((fin_hi.sum() + fin_lo.sum(), m)),
-              np.concatenate([mpc.x_high[fin_hi], -mpc.x_low[fin_lo]]), False, None)
-    # rows per step i: the cell of sigma_i (i < Nt, ``cell_constraints``), the domain (i > 0),
-    # the terminal set (i = Nt); each as (Hx, Hu, h, C) with C = (Hx - Hu K) * mask the
-    # tightening directions, then assembled for all steps at once below
-    blocks = []          # (Hx, Hu, h, C, step, kind: 0 cell, 1 domain, 2 terminal)
-    dom = (domain[0], domain[1], domain[2], domain[0])
-    for i in range(Nt + 1):
-        last = i == Nt
-        K = Ks[min(i, Nt - 1)]
-        if not last and cell_constraints:
-            blocks.append((*mpc._cell_block(modes[i], i, Ks[i]), i, 0))
-        if not last and mpc.guards is not None:    # also where they are not cell facets
-            blocks.append((*mpc._guard_block(modes[i], i, Ks[i]), i, 3))
-        if i > 0:
-            blocks.append((*dom, i, 1))
-        if last and terminal is not None:
-            Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
-            if terminal.joint:
-                if Ht.shape[1] != n + m:
-                    raise ValueError("joint terminal polytope needs n + m columns")
-                K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
-                mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
-                Hx, Hu = Ht[:, :n], Ht[:, n:]
-            else:
-                if Ht.shape[1] != n:
-                    raise ValueError("state terminal polytope needs n columns")
-                Hx, Hu, mask = Ht, np.zeros((Ht.shape[0], m)), None
-            Ci = Hx - Hu @ K
-            if mask is not None:
-                Ci = Ci * mask[:, None]
-            blocks.append((Hx, Hu, ht, Ci, i, 2))
-        if i < Nt or joint_T:
-            lb_dirs.append((i, K))
-    blocks = [b for b in blocks if b[0].shape[0]]
-    if blocks:
-        Hx_all = np.vstack([b[0] for b in blocks])
-        Hu_all = np.vstack([b[1] for b in blocks])
-        h_all = np.concatenate([b[2] for b in blocks])
-        C = np.vstack([b[3] for b in blocks])
-        rstep = np.concatenate([np.full(b[0].shape[0], b[4]) for b in blocks])
-        kind = np.concatenate([np.full(b[0].shape[0], b[5]) for b in blocks])
-    else:
-        Hx_all, Hu_all, C = np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, n))
-        h_all, rstep, kind = np.zeros(0), np.zeros(0, int), np.zeros(0, int)
+    # rows per step i: the cell of sigma_i (i < Nt, ``cell_constraints``), its guards, the
+    # domain (i > 0), the terminal set (i = Nt); each row as [h_x, h_u, h, c, kind] with
+    # c = (h_x - K' h_u) * mask its tightening direction (kind 0 cell, 1 domain, 2 terminal,
+    # 3 guard; ``TubeMPC.step_rows``, cached per mode), assembled for all steps at once
+    blocks = [mpc.step_rows(modes[i], cell_constraints, i > 0) for i in range(Nt)]
+    lb_dirs = [(i, Ks[i]) for i in range(Nt)]
+    last = [mpc.step_rows(None, False, True)]
+    if terminal is not None:
+        Ht, ht = np.asarray(terminal.H, float), np.asarray(terminal.h, float)
+        if terminal.joint:
+            if Ht.shape[1] != n + m:
+                raise ValueError("joint terminal polytope needs n + m columns")
+            K = Ks[-1] if terminal.gain is None else np.asarray(terminal.gain, float)
+            mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
+            Hx, Hu = Ht[:, :n], Ht[:, n:]
+            lb_dirs.append((Nt, K))
+        else:
+            if Ht.shape[1] != n:
+                raise ValueError("state terminal polytope needs n columns")
+            Hx, Hu, mask = Ht, np.zeros((Ht.shape[0], m)), None
+            K = Ks[-1]
+        Ci = Hx - Hu @ K
+        if mask is not None:
+            Ci = Ci * mask[:, None]
+        last.append(np.hstack([Hx, Hu, ht[:, None], Ci, np.full((len(ht), 1), 2.0)]))
+    blocks.append(np.vstack(last))
+    rows = np.vstack(blocks)
+    rstep = np.repeat(np.arange(Nt + 1), [b.shape[0] for b in blocks])
+    Hx_all, Hu_all, h_all = rows[:, :n], rows[:, n:n + m], rows[:, n + m]
+    C, kind = rows[:, n + m + 1:2 * n + m + 1], rows[:, -1].astype(int)
     is_term = kind == 2
     # x_i = S_i x0 + T_i v + d_i, so a row (hx, hu) of step i reads
     # (hx T_i + hu at input block i [- slack]) v <= h - hx d_i - (hx S_i) x0
-    Gm = np.einsum("rj,rjk->rk", Hx_all, T[rstep])
+    HM = np.einsum("rj,rjk->rk", Hx_all, M[rstep])
+    Gx, Gm, gm = HM[:, :n], HM[:, n:n + nv].copy(), h_all - HM[:, -1]
     hu_rows = np.flatnonzero(Hu_all.any(1))
     if hu_rows.size:   # input block i (the terminal's u_N is block Nt)
         cols = rstep[hu_rows, None] * m + np.arange(m)
         Gm[hu_rows[:, None], cols] += Hu_all[hu_rows]
     if nv > nu:
         Gm[is_term, nu] -= 1.0
-    gm = h_all - np.einsum("rj,rj->r", Hx_all, d[rstep])
-    Gx = np.einsum("rj,rjk->rk", Hx_all, S[rstep])
     # tightening of the general rows for E_0 = {0}, and per-row maps for E_0 != {0}
-    Wg_all = Wg
-    ones = np.ones(max(Nt * n, 1))
     if Zfix is not None:
         t0 = np.abs(C @ Zfix).sum(1)
         M0 = None
-    else:
-        Wpad = np.zeros((Nt + 1, n, Nt * n))   # W-part generators of E_i, zero-padded
-        for i in range(1, Nt + 1):
-            Wpad[i, :, :Wg[i].shape[1]] = Wg[i]
-        t0 = np.abs(np.einsum("rj,rjk->rk", C, Wpad[rstep])) @ ones[:Nt * n]
-        M0 = np.einsum("rj,rjk->rk", C, Phi[rstep]) if C.shape[0] else np.zeros((0, n))
-    # input bounds: u_i in U tightened by h_E(K_j row)
-    Krows = []
-    for i, K in lb_dirs:
-        Krows.append((i, K))
-    if Zfix is not None:
         box0 = np.tile(np.abs(Zfix).sum(1), (Nt + 1, 1))
     else:
-        box0 = np.abs(Wpad) @ ones[:Nt * n]
+        CP = np.einsum("rj,rjk->rk", C, PW[rstep])
+        M0, t0 = CP[:, :n], np.abs(CP[:, n:]) @ np.ones(Nt * n)
+        box0 = np.abs(Wpad) @ np.ones(Nt * n)
+    # input bounds: u_i in U tightened by h_{E_i}(K_i row), and their maps for E_0 != {0}
     if nv > nu:
         lb[nu] = 0.0
     KPhi = np.zeros((nu, n))
-    for i, K in Krows:
-        j = min(i, Nt)
-        sl = slice(j * m, (j + 1) * m)
-        if Zfix is not None:
-            ti = np.abs(K @ Zfix).sum(1)
-        else:
-            ti = np.abs(K @ Wg_all[i]) @ ones[:Wg_all[i].shape[1]]
-            KPhi[sl] = K @ Phi[i]
-        if not mpc.tighten_inputs:
-            ti = np.zeros_like(ti)
-            KPhi[sl] = 0.0
-        lb[sl] = mpc.u_low + ti
-        ub[sl] = mpc.u_high - ti
+    steps = np.array([i for i, _ in lb_dirs])
+    Kst = np.array([K for _, K in lb_dirs])                    # (steps, m, n)
+    if Zfix is not None:
+        ti = np.abs(Kst @ Zfix).sum(2)
+    else:
+        KP = np.matmul(Kst, PW[steps])
+        ti = np.abs(KP[:, :, n:]) @ np.ones(Nt * n)
+        if mpc.tighten_inputs:
+            KPhi[:] = KP[:, :, :n].reshape(-1, n)
+    if not mpc.tighten_inputs:
+        ti = np.zeros_like(ti)
+    lb[:nu] = np.tile(mpc.u_low, len(steps)) + ti.ravel()
+    ub[:nu] = np.tile(mpc.u_high, len(steps)) - ti.ravel()
     # The cost's terms free of the decision variables, so that ``cost`` is J of (33) itself
     # (plus the slack penalty): sum_i ||S_i x0 + d_i - x_ref||^2_{Q|P} + sum ||u_ref||^2_R
     # over the input blocks = z' Cz z + cz' z + dd with z = (x0, x_ref, u_ref).
@@ -270,3 +220,81 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix) -> CondensedQP:
         g_t0=gm - t0, rstep=rstep, is_cell=kind == 0, is_term=is_term, nrows=Gm.shape[0],
         row_order=order, row_starts=starts, Mall=Mall, lb0=lb, ub0=ub, box0=box0,
         deviation=dev)
+
+
+class Recursions:
+    """The prediction and error recursions of mode sequences, shared by their prefixes.
+
+    For modes sigma_0 .. sigma_{N-1}: M_i = [S_i | T_i | d_i] over a last row e_d' that carries the
+    affine term (M_{i+1} = [A_i c_i; 0 1] M_i, then T_{i+1}'s block i = B_i, zero in T_i), and
+    PW_i = [Phi_i | Wg_i]: the error propagation Phi_{i+1} = A_K,i Phi_i (applied to E_0) and the
+    W-part generators of E_i (zero-padded, i n of them at step i; the one-step tube keeps W
+    alone), with W_i = diag(eps + D_i) entering E_{i+1} (D_i the network-deviation bound on
+    sigma_i + E_i, ``mpc.deviation``; stage-wise tube only). Step i depends only on sigma_0 ..
+    sigma_i, so the recursion of a sequence is the first steps of that of any sequence it is a
+    prefix of (the columns of T and Wg beyond its length are zero there): ``get`` slices a known
+    longer sequence, or resumes from the longest known prefix -- the horizon bisection and the
+    held tail of ``TubeMPC.solve_sequence`` re-use their candidate's steps. At most
+    ``max_entries`` sequences are kept (oldest out)."""
+
+    def __init__(self, max_entries: int = 64):
+        self.max_entries = max_entries
+        self._entries: list = []            # (keys, Mr, PW, dev), oldest first
+        self._prefix: dict = {}             # keys[:k] -> entry holding it
+
+    def get(self, mpc, modes, keys):
+        """(Mr, PW, dev) over ``modes`` (their ``keys``): Mr (N+1, n+1, n+N m+1), PW
+        (N+1, n, n+N n), dev (N, n)."""
+        n, m, Nt = mpc.n, mpc.m, len(modes)
+        hit = self._prefix.get(keys)
+        if hit is not None:
+            _, Mr, PW, dev = hit
+            cols = np.r_[np.arange(n + Nt * m), Mr.shape[2] - 1]
+            return Mr[:Nt + 1][:, :, cols], PW[:Nt + 1, :, :n + Nt * n], dev[:Nt].copy()
+        k0 = next((k for k in range(Nt - 1, 0, -1) if keys[:k] in self._prefix), 0)
+        Mr = np.zeros((Nt + 1, n + 1, n + Nt * m + 1))
+        PW = np.zeros((Nt + 1, n, n + Nt * n))
+        dev = np.zeros((Nt, n))
+        if k0:
+            _, M0, P0, d0 = self._prefix[keys[:k0]]
+            Mr[:k0 + 1, :, :n + k0 * m] = M0[:k0 + 1, :, :n + k0 * m]
+            Mr[:k0 + 1, :, -1] = M0[:k0 + 1, :, -1]
+            PW[:k0 + 1, :, :n + k0 * n] = P0[:k0 + 1, :, :n + k0 * n]
+            dev[:k0] = d0[:k0]
+        else:
+            Mr[0, :n, :n] = np.eye(n)
+            Mr[0, n, -1] = 1.0
+            PW[0, :, :n] = np.eye(n)
+        self._extend(mpc, modes, Mr, PW, dev, k0)
+        entry = (keys, Mr, PW, dev)
+        self._entries.append(entry)
+        for k in range(1, Nt + 1):
+            self._prefix[keys[:k]] = entry
+        if len(self._entries) > self.max_entries:
+            old = self._entries.pop(0)
+            for k in range(1, len(old[0]) + 1):
+                if self._prefix.get(old[0][:k]) is old:
+                    del self._prefix[old[0][:k]]
+        return Mr, PW, dev.copy()
+
+    @staticmethod
+    def _extend(mpc, modes, Mr, PW, dev, start):
+        """Steps ``start`` .. N-1 of the recursion (class docstring), in place."""
+        n, m, Nt = mpc.n, mpc.m, len(modes)
+        flat = PW.reshape(-1)
+        one_step = mpc.tube == "one_step"
+        deviation = None if one_step else mpc.deviation
+        ones = np.ones(Nt * n)
+        diag = np.arange(n)
+        for i in range(start, Nt):
+            Ac, B, AK, rows = mpc.step_data(modes[i])
+            np.matmul(Ac, Mr[i], out=Mr[i + 1])
+            Mr[i + 1, :n, n + i * m:n + (i + 1) * m] = B
+            k = n if one_step else n + i * n                # columns of [Phi_i | Wg_i] in use
+            np.matmul(AK, PW[i, :, :k], out=PW[i + 1, :, :k])
+            w = mpc.eps
+            if deviation is not None and i > 0:   # E_0 = {0}: no departure at step 0
+                GK, active, margin = rows
+                dev[i] = deviation.from_support(active, margin, np.abs(GK @ PW[i, :, n:k]) @ ones[:k - n])
+                w = mpc.eps + dev[i]
+            flat[((i + 1) * n + diag) * PW.shape[2] + k + diag] = w    # W_i's diagonal block

@@ -92,12 +92,17 @@ class HybridController:
     sound_plan: whether an OPTIMAL plan's stage-wise tube holds along all its steps (default:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
+    mode_iterations: the most QPs of the mode-sequence iteration per step
+    (``TubeMPC.solve_sequence(max_iter=...)``).
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
-                 sound_plan: bool | None = None):
+                 sound_plan: bool | None = None, mode_iterations: int = 5):
+        if int(mode_iterations) != mode_iterations or mode_iterations < 1:
+            raise ValueError(f"mode_iterations must be a positive integer, got {mode_iterations!r}")
+        self.mode_iterations = int(mode_iterations)
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         if mpc.deviation is not None and reinit != "always":
@@ -204,7 +209,7 @@ class HybridController:
                 if self.plan is not None and self.plan.modes else None
             sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
                                           g["x_ref"], g["u_ref"], self.E, u_init=u_init,
-                                          current_mode=cur)
+                                          current_mode=cur, max_iter=self.mode_iterations)
         return sol
 
     def _shift_certified(self, x) -> bool:

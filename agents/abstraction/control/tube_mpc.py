@@ -98,7 +98,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .condensed import CondensedQP, condense
+from .condensed import CondensedQP, Recursions, condense
 from .qp import check_solver
 from .status import SOLVED, Status
 from .tube import (Terminal, affine_map, joint_polytope, mode_key, mrpi_outer, reduce_zonotope,  # noqa: F401
@@ -234,7 +234,11 @@ class TubeMPC:
         self._Z: dict = {}
         self._gains: dict = {}     # mode key -> K (callable gain)
         self._maps: dict = {}      # mode key -> (A, B, c)
+        self._step_data: dict = {}  # mode key -> what a prediction step needs (``step_data``)
+        self.recursions = Recursions()  # the condensed QPs' recursions, shared by prefixes
+        self._input_weights: dict = {}  # input blocks -> R block-diagonal and stacked
         self._blocks: dict = {}    # mode key -> cell rows (``_cell_block``)
+        self._rows: dict = {}      # (mode key, flags) -> a step's rows (``step_rows``)
         self._try_shortcut = True  # solve_sequence: try the shortcut (see there)
 
     # ------------------------------------------------------------ gains / tube
@@ -249,6 +253,32 @@ class TubeMPC:
             K = self._gains[k] = np.asarray(self._gain_fn(mode), float)
         return K
 
+    def step_data(self, mode) -> tuple:
+        """What a prediction step in ``mode`` needs (``condensed``), cached per mode key:
+        [A c; 0 1] (the map on (x, 1)), B, A - B K, and with ``deviation`` its
+        ``closed_loop_rows(mode, K)`` (else None)."""
+        k = mode_key(mode)
+        data = self._step_data.get(k)
+        if data is None:
+            A, B, c = self._map(mode)
+            n, m = self.n, self.m
+            if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
+                raise ValueError(f"mode {k!r} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
+                                 f"({n},{n}), ({n},{m}), ({n},)")
+            K = self.gain(mode)
+            Ac = np.block([[A, c[:, None]], [np.zeros((1, n)), np.ones((1, 1))]])
+            rows = None if self.deviation is None else self.deviation.closed_loop_rows(mode, K)
+            data = self._step_data[k] = (Ac, B, A - B @ K, rows)
+        return data
+
+    def input_weights(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """(blkdiag(R, ..., R), [R; ...; R]) over ``steps`` input blocks, cached per count."""
+        w = self._input_weights.get(steps)
+        if w is None:
+            w = self._input_weights[steps] = (np.kron(np.eye(steps), self.R),
+                                              np.tile(self.R, (steps, 1)))
+        return w
+
     def _map(self, mode):
         """``affine_map(mode)``, cached per mode key."""
         k = mode_key(mode)
@@ -257,16 +287,16 @@ class TubeMPC:
             abc = self._maps[k] = affine_map(mode)
         return abc
 
-    def _cell_block(self, mode, i, K):
+    def _cell_block(self, mode, K):
         """(Hx, Hu, h, C) of a mode's joint polytope, C = (Hx - Hu K) * tighten mask the tightening
-        directions; cached per mode key (``i``: the step, for the error message)."""
+        directions; cached per mode key."""
         k = mode_key(mode)
         blk = self._blocks.get(k)
         if blk is None:
             H, h = joint_polytope(mode)
             n, m = self.n, self.m
             if H.shape[1] != n + m:
-                raise ValueError(f"mode {i} polytope has {H.shape[1]} columns, expected {n + m}")
+                raise ValueError(f"mode {k!r} polytope has {H.shape[1]} columns, expected {n + m}")
             Hx, Hu = H[:, :n], H[:, n:]
             C = Hx - Hu @ K
             if self.tighten_rows is not None:
@@ -274,7 +304,36 @@ class TubeMPC:
             blk = self._blocks[k] = (Hx, Hu, h, C)
         return blk
 
-    def _guard_block(self, mode, i, K):
+    def step_rows(self, mode, cell_constraints: bool, domain: bool) -> np.ndarray:
+        """The constraint rows of one prediction step in ``mode`` as [h_x, h_u, h, c, kind]
+        (``condensed``): the mode's cell rows (with ``cell_constraints``; kind 0), its guards
+        (kind 3), the domain walls (with ``domain``, i.e. after step 0; kind 1); cached per mode
+        key and flags. ``mode=None``: the domain walls alone (the last predicted state)."""
+        key = (None if mode is None else mode_key(mode), bool(cell_constraints), bool(domain))
+        rows = self._rows.get(key)
+        if rows is None:
+            n, m = self.n, self.m
+            parts = []
+            if mode is not None:
+                K = self.gain(mode)
+                if cell_constraints:
+                    parts.append((*self._cell_block(mode, K), 0.0))
+                if self.guards is not None:
+                    parts.append((*self._guard_block(mode, K), 3.0))
+            if domain:
+                I = np.eye(n)
+                fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
+                Hx = np.vstack([I[fin_hi], -I[fin_lo]])
+                parts.append((Hx, np.zeros((Hx.shape[0], m)),
+                              np.concatenate([self.x_high[fin_hi], -self.x_low[fin_lo]]), Hx, 1.0))
+            rows = np.vstack([np.zeros((0, 2 * n + m + 2))]
+                             + [np.hstack([Hx, Hu, h[:, None], C, np.full((len(h), 1), kd)])
+                                for Hx, Hu, h, C, kd in parts])
+            rows.setflags(write=False)
+            self._rows[key] = rows
+        return rows
+
+    def _guard_block(self, mode, K):
         """(Hx, Hu, h, C) of a mode's ``guards`` (all tightened; cached per mode key)."""
         k = mode_key(mode)
         blk = self._guards.get(k)
@@ -328,7 +387,7 @@ class TubeMPC:
         prob = self._cache.get(key)
         if prob is None:
             Zfix = self._use_fixed(modes)
-            prob = condense(self, modes, terminal, cell_constraints, soft, Zfix)
+            prob = condense(self, modes, terminal, cell_constraints, soft, Zfix, keys=key[0])
             if len(self._cache) >= self._max_cache:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = prob

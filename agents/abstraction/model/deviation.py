@@ -53,6 +53,7 @@ class NetworkDeviation:
         self._out = np.abs(F @ network.weights[-1])           # |F W_{L+1}|
         self._abs_w = [np.abs(w) for w in network.weights[1:-1]]
         self._margins: dict = {}
+        self._closed: dict = {}                               # mode key -> (K, G_x - G_u K)
 
     def margins(self, mode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(G, active, m): the pattern pre-activations' linear part G (neurons x d), the pattern
@@ -80,12 +81,39 @@ class NetworkDeviation:
     def bound(self, mode, J) -> np.ndarray:
         """|f(z) - f_sigma(z)| per state dimension over the cell + {J xi : |xi|_inf <= 1}."""
         J = np.asarray(J, float)
-        n = self.network.n_state
         if J.size == 0:
-            return np.zeros(n)
+            return np.zeros(self.network.n_state)
         G, active, m = self.margins(mode)
-        h = np.abs(G @ J).sum(1)                              # h_T(G_j), T symmetric
+        return self.from_support(active, m, np.abs(G @ J).sum(1))   # h_T(G_j), T symmetric
+
+    def bound_closed_loop(self, mode, K, E) -> np.ndarray:
+        """``bound(mode, [E; -K E])``: the joint tube of the error set with generators E (n x q)
+        under u = u_bar - K e (G [E; -K E] = (G_x - G_u K) E, ``closed_loop_rows``)."""
+        if E.size == 0:
+            return np.zeros(self.network.n_state)
+        GK, active, m = self.closed_loop_rows(mode, K)
+        return self.from_support(active, m, np.abs(GK @ E) @ np.ones(E.shape[1]))
+
+    def closed_loop_rows(self, mode, K) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(G_x - G_u K, active, m): the pattern pre-activations' linear part on the error under
+        u = u_bar - K e, the pattern bits and the margins (``margins``); cached per mode key
+        and gain (the tube-MPC's inner loop)."""
+        G, active, m = self.margins(mode)
+        key = getattr(mode, "key", None)
+        hit = self._closed.get(key) if key is not None else None
+        if hit is None or not (hit[0] is K or np.array_equal(hit[0], K)):
+            n = self.network.n_state
+            hit = (K, (G[:, :n] - G[:, n:] @ K, active, m))
+            if key is not None:
+                self._closed[key] = hit
+        return hit[1]
+
+    def from_support(self, active, m, h) -> np.ndarray:
+        """The bound from the tube's support h_j in each neuron's normal direction, given the
+        pattern bits and margins of ``margins`` (module docstring)."""
         reach = h - m
+        if len(self._layers) == 1:        # one hidden layer: sum_j |F W_2[:, j]| max(0, h_j - m_j)
+            return self._out @ np.maximum(reach, 0.0)
         dev = None
         delta = np.zeros(self._layers[0])
         start = 0
