@@ -266,3 +266,9 @@ def test_minari_dataset_recorded_on_the_wrapped_env(tmp_path, monkeypatch):
     X, U, Xn, source = as_transitions(dataset, 2, 1)
     assert source == "minari na/pendulum-random-v0" and X.shape == (80, 2) and U.shape == (80, 1)
     assert np.isclose(Xn[:-1], X[1:]).all(axis=1).mean() > 0.9   # steps chain within episodes
+    set_state = RecordingSetState()              # learning from it never resets to a state
+    agent = AbstractionAgent(pendulum(set_state=set_state), preset("pendulum", "quick", **SMALL))
+    agent.learn(seed=0, data=dataset)
+    assert set_state.calls == 0 and agent.samples == 80
+    assert agent.report["data"]["source"] == "minari na/pendulum-random-v0"
+    assert "N = 16 held-out of 80" in agent.report["error_bound"]["statement"]

@@ -388,8 +388,6 @@ class AbstractionAgent:
         statement of the final eps is then about the mixture of both laws.  Returns, and keeps in
         ``report["closed_loop_refinement"]``, per round: samples, the transitions measured, their
         coverage, eps."""
-        from agents.evaluation import initial_states, run_episode
-
         if rounds < 1 or episodes < 1:
             raise ValueError(f"refine_error_bound needs rounds >= 1 and episodes >= 1, got "
                              f"{rounds}, {episodes}")

@@ -16,7 +16,10 @@ for E_0 = {0} and the map ``Mall`` turning E_0's generators into the extra row, 
 tube-width tightenings. H, G and the maps depend only on the
 mode sequence, the terminal set and two flags, so a ``CondensedQP`` is built once per such key
 (``TubeMPC._problem``) and re-solved with new vectors every control step. ``Cz``, ``cz`` and ``dd``
-give the part of the cost (33) free of v, so that the reported cost is J itself.
+give the part of the cost (33) free of v, so that the reported cost is J itself. The step-by-step
+part of a build, the recursions of the prediction and of the tube (``Recursions``), is shared by
+the sequences that start alike (the prefixes of ``TubeMPC.solve_sequence``'s bisection); the rest
+is a few products over all steps at once.
 """
 from __future__ import annotations
 
