@@ -203,6 +203,21 @@ def test_pwa_mode_sequence_reaches_goal_several_cells_away():
     assert {"cell0", "cell1", "cell2", "cell3"} <= visited
 
 
+def test_longest_feasible_prefix_search_with_and_without_a_hint():
+    """The repair's search for the longest feasible prefix finds the boundary of a monotone
+    predicate from any hint, and in at most 2 probes from the last answer or one more."""
+    from agents.abstraction.control.tube_mpc import _longest_true
+    for n in range(2, 26):
+        for b in range(n):                          # ok(k) for k <= b
+            for hint in [None] + list(range(-1, n + 2)):
+                probes = []
+                k = _longest_true(lambda k: probes.append(k) or k <= b, n, hint)
+                assert k == b, (n, b, hint)
+                assert all(1 <= p < n for p in probes)
+                if hint is not None and b >= 1 and hint in (b, b + 1):
+                    assert len(probes) <= 2, (n, b, hint, probes)
+
+
 def test_mode_iterations_bound_the_iteration_qps():
     """solve_sequence(max_iter=k) runs at most k QPs of the mode-sequence iteration, and the
     controller's ``mode_iterations`` is what it passes."""

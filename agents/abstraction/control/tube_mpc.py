@@ -152,6 +152,37 @@ def _mat(M, shape, name):
     return M
 
 
+def _longest_true(ok: Callable[[int], bool], n: int, hint: int | None = None) -> int:
+    """The largest k in 1 .. n - 1 with ok(k), for ok monotone (true up to some k, false after)
+    and ok(n) known false; 0 where ok(1) is false. Without a hint a bisection (about log2 n
+    probes); with one, probes out from the hint by doubling steps, then a bisection of the bracket:
+    at most 2 probes when the answer is the hint or one less (a repair one step after the last).
+    Under monotonicity both give the same k."""
+    lo, hi = 0, n                                   # ok(lo) (or lo = 0), not ok(hi)
+    hint = None if hint is None else min(hint, n - 1)
+    if hint is not None and hint > 0:
+        step = 1
+        if ok(hint):
+            lo = hint
+            while lo + step < hi and ok(lo + step):
+                lo += step
+                step *= 2
+            hi = min(hi, lo + step)
+        else:
+            hi = hint
+            while hi - step > lo and not ok(hi - step):
+                hi -= step
+                step *= 2
+            lo = max(lo, hi - step)                 # probed true, or 0
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def _vec(v, n, name, allow_inf=False):
     v = np.asarray(v, dtype=float).ravel()
     if v.size == 1 and n > 1:
@@ -240,6 +271,7 @@ class TubeMPC:
         self._blocks: dict = {}    # mode key -> cell rows (``_cell_block``)
         self._rows: dict = {}      # (mode key, flags) -> a step's rows (``step_rows``)
         self._try_shortcut = True  # solve_sequence: try the shortcut (see there)
+        self._prefix_hint = None   # solve_sequence: the last repair's feasible prefix (speed only)
 
     # ------------------------------------------------------------ gains / tube
     def gain(self, mode) -> np.ndarray:
@@ -792,16 +824,11 @@ class TubeMPC:
             # shortened plan of the iterated modes wins over the initial modes' full plan, which
             # may keep the nominal in a cell the cost wants to leave (measured on the pendulum:
             # the hold drifted out of its target).
-            lo, hi, short = 0, N, None                      # lo feasible (0: none), hi not
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                s2 = final_qp(cand, mid)
-                if s2.ok:
-                    lo, short = mid, s2
-                else:
-                    hi = mid
-            if short is None:
+            lo = _longest_true(lambda k: final_qp(cand, k).ok, N, self._prefix_hint)
+            self._prefix_hint = lo or None
+            if lo == 0:
                 continue
+            short = final_qp(cand, lo)                      # solved in the search
             final = final_qp(list(cand[:lo]) + [cand[lo - 1]] * (N - lo), N)
             if final.ok:
                 final.info["held_tail"] = N - lo
