@@ -236,13 +236,38 @@ def test_best_effort_prefers_an_input_the_model_keeps_inside_the_domain():
     x = np.array([0.5, 0.79])                       # the velocity at its wall, 0.8
     towards = SimpleNamespace(u_bar=np.array([[1.0]]), modes=[mode], info={"consistent": True})
     away = SimpleNamespace(u_bar=np.array([[-1.0]]), modes=[mode], info={"consistent": False})
-    assert ctrl._domain_margin(x, np.array([1.0])) < 1 <= ctrl._domain_margin(x, np.array([-1.0]))
+    assert ctrl._safety_margin(x, np.array([1.0])) < 1 <= ctrl._safety_margin(x, np.array([-1.0]))
     u, md = ctrl._safest(x, [towards, away])
     assert u[0] == -1.0 and md is mode
     u, md = ctrl._safest(x, [towards])              # none keeps it: the box grid's best input
     assert u[0] == -1.0 and md is None
     no_model = HybridController(mpc, best_effort=relaxed)
     assert no_model._safest(x, [towards, away])[0][0] == 1.0      # consistent first, unchecked
+
+
+def test_best_effort_keeps_its_prediction_out_of_the_obstacles():
+    """An obstacle ahead counts like a wall: the input whose one-step prediction enters it (or
+    comes within W of it) gives way to one that keeps the margin, and to the box grid's input
+    with the most margin where no solution keeps it."""
+    from types import SimpleNamespace
+
+    A, B, c = double_integrator()
+    mode, mpc, relaxed, locate = _best_effort_setup(np.array([0.02, 0.02]))
+    # a state-space obstacle: velocities in [0.35, 0.5] (any position), just above x's 0.3
+    obstacle = (np.array([[0.0, 1.0], [0.0, -1.0]]), np.array([0.5, -0.35]))
+    ctrl = HybridController(mpc, best_effort=relaxed, predict=lambda x, u: A @ x + B @ u + c,
+                            obstacles=[obstacle])
+    x = np.array([0.0, 0.3])
+    towards = SimpleNamespace(u_bar=np.array([[1.0]]), modes=[mode], info={"consistent": True})
+    away = SimpleNamespace(u_bar=np.array([[-1.0]]), modes=[mode], info={"consistent": True})
+    x_in = A @ x + B @ np.array([1.0]) + c
+    assert 0.35 <= x_in[1] <= 0.5                   # full throttle lands inside the obstacle
+    assert ctrl._safety_margin(x, np.array([1.0])) < 0 < 1 <= ctrl._safety_margin(x, np.array([-1.0]))
+    assert ctrl._safest(x, [towards, away])[0][0] == -1.0
+    blind = HybridController(mpc, best_effort=relaxed, predict=lambda x, u: A @ x + B @ u + c)
+    assert blind._safest(x, [towards, away])[0][0] == 1.0     # the domain alone: no objection
+    with pytest.raises(ValueError, match="obstacle"):
+        HybridController(mpc, obstacles=[(np.eye(3), np.ones(3))])
 
 
 def test_a_propagated_nominal_not_solved_as_posed_is_re_solved_from_the_measured_state():

@@ -634,7 +634,8 @@ class AbstractionAgent:
             self.mpc, reinit=ctl.reinit, best_effort=best_effort,
             predict=lambda x, u: self.network.forward(np.concatenate([x, u])),
             sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"),
-            mode_iterations=ctl.mode_iterations)
+            mode_iterations=ctl.mode_iterations,
+            obstacles=[o.as_polytope() for o in task.obstacles])
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None
         ratio = cfg.planning.position_weight_ratio

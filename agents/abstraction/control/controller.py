@@ -20,8 +20,9 @@ Scheme (tube-MPC with a propagated nominal):
   without): a QP over the rolled-out cells with the domain, the input box and the obstacle guards
   hard and the cell rows dropped (``TubeMPC.solve_relaxed``; over the full horizon, then one
   step; the first solution whose rollout keeps its cells and, with ``predict``, whose one-step
-  prediction by the model keeps the margin W from the domain walls; where none does, the input of
-  those and of a grid of the input box that keeps the most), status BEST_EFFORT; if none has a solution, a stabilising gain toward the
+  prediction by the model keeps the margin W from the domain walls and the ``obstacles``; where
+  none does, the input of those and of a grid of the input box that keeps the most), status
+  BEST_EFFORT; if none has a solution, a stabilising gain toward the
   reference, u = u_ref - K (x - x_ref) with the gain of the cell holding (x, u_ref), clipped to the
   input box (FALLBACK_GAIN). Without ``best_effort`` (or where no cell holds the state), u_ref or
   the last action is held (FALLBACK_HOLD). None of these steps is certified; the nominal is
@@ -93,16 +94,24 @@ class HybridController:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
-    (``TubeMPC.solve_sequence(max_iter=...)``).
+    (``TubeMPC.solve_sequence(max_iter=...)``). obstacles: state polytopes (H, h), H y <= h, that
+    the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
+    inside the domain.
     """
 
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
-                 sound_plan: bool | None = None, mode_iterations: int = 5):
+                 sound_plan: bool | None = None, mode_iterations: int = 3, obstacles=()):
         if int(mode_iterations) != mode_iterations or mode_iterations < 1:
             raise ValueError(f"mode_iterations must be a positive integer, got {mode_iterations!r}")
         self.mode_iterations = int(mode_iterations)
+        self.obstacles = [(np.atleast_2d(np.asarray(H, float)), np.asarray(h, float).ravel())
+                          for H, h in obstacles]
+        for H, h in self.obstacles:
+            if H.shape != (h.size, mpc.n) or not (np.isfinite(H).all() and np.isfinite(h).all()):
+                raise ValueError(f"an obstacle must be finite (H, h) with H of shape (k, {mpc.n}) "
+                                 f"and h of k entries, got {H.shape} and {h.shape}")
         if reinit not in ("tube_exit", "always"):
             raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
         if mpc.deviation is not None and reinit != "always":
@@ -236,7 +245,7 @@ class HybridController:
                     if sol.status != Status.BEST_EFFORT:
                         continue
                     if sol.info.get("consistent") and (
-                            self.predict is None or self._domain_margin(x, sol.u_bar[0]) >= 1.0):
+                            self.predict is None or self._safety_margin(x, sol.u_bar[0]) >= 1.0):
                         return Status.BEST_EFFORT, sol.u_bar[0], sol.modes[0]   # _safest's 1st
                     sols.append(sol)
             if sols:
@@ -252,13 +261,14 @@ class HybridController:
         """(u_bar, mode) of the best-effort solutions ``sols`` (in order of preference): the first
         consistent one (its rollout keeps its cells), else the first; with ``predict`` (the model
         itself, x+ = NN(x, u)), the first whose one-step prediction keeps the margin W from the
-        domain walls, else, among those inputs and a grid of the input box (3 levels per input,
-        m <= 3), the input whose prediction stays farthest inside the domain, in units of W."""
+        domain walls and the obstacles, else, among those inputs and a grid of the input box (3
+        levels per input, m <= 3), the input whose prediction keeps the most margin, in units of
+        W (``_safety_margin``)."""
         ordered = [s for s in sols if s.info.get("consistent")] + \
             [s for s in sols if not s.info.get("consistent")]
         if self.predict is None:
             return ordered[0].u_bar[0], ordered[0].modes[0]
-        margins = [self._domain_margin(x, s.u_bar[0]) for s in ordered]
+        margins = [self._safety_margin(x, s.u_bar[0]) for s in ordered]
         for s, mgn in zip(ordered, margins):
             if mgn >= 1.0:
                 return s.u_bar[0], s.modes[0]
@@ -266,20 +276,28 @@ class HybridController:
         grid = np.array(np.meshgrid(*[np.linspace(lo, hi, 3) for lo, hi in
                                       zip(self.u_low, self.u_high)], indexing="ij")).reshape(m, -1).T \
             if m <= 3 else np.zeros((0, m))
-        grid_margins = [self._domain_margin(x, u) for u in grid]
+        grid_margins = [self._safety_margin(x, u) for u in grid]
         k = int(np.argmax(margins + grid_margins))
         if k < len(ordered):
             return ordered[k].u_bar[0], ordered[k].modes[0]
         return grid[k - len(ordered)], None
 
-    def _domain_margin(self, x, u) -> float:
-        """How far NN(x, u) lies inside the domain box, in units of W: min over the finite walls
-        of the distance divided by eps (raw distance where eps is 0); < 1 when W could cross."""
+    def _safety_margin(self, x, u) -> float:
+        """How far NN(x, u) lies from the unsafe set, in units of W: the least of its distance
+        inside each finite domain wall divided by eps_j, and for each obstacle H y <= h of the
+        largest (H_j y - h_j) / h_W(H_j) over its faces (how far beyond a face it lies outside the
+        obstacle; h_W(H_j) = |H_j| eps, the support of W); raw distances where eps is 0. Below 1
+        the disturbance could carry the next state across a wall or into an obstacle."""
         xn = np.asarray(self.predict(x, u), float)
-        scale = np.where(self.mpc.eps > 0, self.mpc.eps, 1.0)
+        eps = self.mpc.eps
+        scale = np.where(eps > 0, eps, 1.0)
         d = np.concatenate([(self.mpc.x_high - xn) / scale, (xn - self.mpc.x_low) / scale])
         d = d[np.isfinite(d)]
-        return float(d.min()) if d.size else np.inf
+        margin = float(d.min()) if d.size else np.inf
+        for H, h in self.obstacles:
+            support = np.abs(H) @ eps
+            margin = min(margin, float(np.max((H @ xn - h) / np.where(support > 0, support, 1.0))))
+        return margin
 
     # ------------------------------------------------------------ step
     def step(self, x):
