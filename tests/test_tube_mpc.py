@@ -203,6 +203,21 @@ def test_pwa_mode_sequence_reaches_goal_several_cells_away():
     assert {"cell0", "cell1", "cell2", "cell3"} <= visited
 
 
+def _pwa_setup(horizon):
+    """``locate`` over the four PWA cells and a tube-MPC for them (the goal at x = 1.5)."""
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=horizon,
+                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
+                  gain=K)
+    return locate, mpc
+
+
 def test_longest_feasible_prefix_search_with_and_without_a_hint():
     """The repair's search for the longest feasible prefix finds the boundary of a monotone
     predicate from any hint, and in at most 2 probes from the last answer or one more."""
@@ -223,16 +238,7 @@ def test_mode_iterations_bound_the_iteration_qps():
     controller's ``mode_iterations`` is what it passes."""
     from agents.abstraction.control.controller import HybridController
 
-    cells = pwa_cells()
-
-    def locate(z):
-        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
-
-    A, B, _ = double_integrator()
-    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
-    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=25,
-                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
-                  gain=K)
+    locate, mpc = _pwa_setup(horizon=25)
     x, goal = np.array([-1.7, 0.0]), np.array([1.5, 0.0])
     term = terminal_box(goal - 0.05, goal + 0.05)
     full = mpc.solve_sequence(x, locate, terminal=term, x_ref=goal, shortcut=False)
@@ -251,16 +257,7 @@ def test_mode_sequence_shortcut_gives_the_iterations_result(with_terminal):
     """solve_sequence's shortcut (the final QP of the initial modes, accepted when no cell or
     added terminal row is active and its rollout keeps the modes) returns what the iteration
     returns, with fewer QPs."""
-    cells = pwa_cells()
-
-    def locate(z):
-        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
-
-    A, B, _ = double_integrator()
-    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
-    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=20,
-                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-4, 1e-4],
-                  gain=K)
+    locate, mpc = _pwa_setup(horizon=20)
     goal = np.array([1.5, 0.0])
     term = terminal_box(goal - 0.05, goal + 0.05) if with_terminal else None
     x, u_init, taken = np.array([-1.7, 0.0]), None, 0

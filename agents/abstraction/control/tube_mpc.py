@@ -75,7 +75,8 @@ mode's tightened polytope, and the last predicted state in a mode too (the calle
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  Where a candidate is infeasible over the full horizon, its longest
-feasible prefix (bisection: the prefixes of a feasible prefix are feasible) is extended to the full
+feasible prefix (searched out from the last repair's, then bisected: the prefixes of a feasible
+prefix are feasible, up to the terminal rows' gain; ``_longest_true``) is extended to the full
 horizon with its last cell held (the rollout's later cell changes are what the tightened QP could
 not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible too, the
 prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
