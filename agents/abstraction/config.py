@@ -119,8 +119,9 @@ class ControlConfig:
                                         # "auto": "target" where it reaches the target on the
                                         # model, else "trajectory" with its horizon found
                                         # (agents.abstraction.identify)
-    mode_iterations: int = 3            # most QPs of the mode-sequence iteration per step
-                                        # (control/tube_mpc.py, solve_sequence)
+    mode_iterations: tuple = (3, 5)     # most QPs of the mode-sequence iteration per step, tried
+                                        # in turn while the plan is not solved as posed
+                                        # (control/controller.py; tube_mpc.py, solve_sequence)
     warm_up: bool = True                # after learning, run the controller on the model from
                                         # the initial set: cells, gains and margins offline
                                         # (AbstractionAgent.warm_up)
@@ -160,7 +161,7 @@ SECTIONS = {"data": DataConfig, "model": ModelConfig, "error_bound": ErrorBoundC
             "cells": CellsConfig, "planning": PlanningConfig, "control": ControlConfig,
             "trajectory": TrajectoryConfig}
 _TUPLES = {("model", "hidden"), ("control", "q_weights"), ("control", "r_weights"),
-           ("control", "gain_q"), ("control", "gain_r")}
+           ("control", "gain_q"), ("control", "gain_r"), ("control", "mode_iterations")}
 
 # flat field names of earlier versions (and of preset overrides) -> (section, field)
 FLAT_NAMES = {name: (sec, name) for sec, cls in SECTIONS.items() for name in
@@ -209,7 +210,8 @@ class AgentConfig:
         out = {}
         for s in SECTIONS:
             d = asdict(getattr(self, s))
-            out[s] = {k: list(v) if (s, k) in _TUPLES else v for k, v in d.items()}
+            out[s] = {k: list(v) if (s, k) in _TUPLES and isinstance(v, tuple) else v
+                      for k, v in d.items()}
         return out
 
     @classmethod
@@ -224,7 +226,8 @@ class AgentConfig:
 
 
 def _tuples(section: str, d: dict) -> dict:
-    return {k: tuple(v) if (section, k) in _TUPLES else v for k, v in d.items()}
+    return {k: tuple(v) if (section, k) in _TUPLES and isinstance(v, (list, tuple)) else v
+            for k, v in d.items()}
 
 
 def _config(**flat) -> AgentConfig:

@@ -49,7 +49,7 @@ from typing import Callable
 
 import numpy as np
 
-from .status import Status
+from .status import SOLVED, Status
 from .tube import Terminal, affine_map, mode_key, reduce_zonotope
 from .tube_mpc import MPCSolution, TubeMPC
 
@@ -94,7 +94,8 @@ class HybridController:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
-    (``TubeMPC.solve_sequence(max_iter=...)``). obstacles: state polytopes (H, h), H y <= h, that
+    (``TubeMPC.solve_sequence(max_iter=...)``), or increasing counts tried in turn while the
+    plan is not solved as posed (OPTIMAL): the iteration's first QPs are then cache hits. obstacles: state polytopes (H, h), H y <= h, that
     the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
     inside the domain.
     """
@@ -102,10 +103,12 @@ class HybridController:
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
-                 sound_plan: bool | None = None, mode_iterations: int = 3, obstacles=()):
-        if int(mode_iterations) != mode_iterations or mode_iterations < 1:
-            raise ValueError(f"mode_iterations must be a positive integer, got {mode_iterations!r}")
-        self.mode_iterations = int(mode_iterations)
+                 sound_plan: bool | None = None, mode_iterations=(3, 5), obstacles=()):
+        its = (mode_iterations,) if np.isscalar(mode_iterations) else tuple(mode_iterations)
+        if not its or any(int(k) != k or k < 1 for k in its) or list(its) != sorted(its):
+            raise ValueError("mode_iterations must be a positive integer or increasing positive "
+                             f"integers, got {mode_iterations!r}")
+        self.mode_iterations = tuple(int(k) for k in its)
         self.obstacles = [(np.atleast_2d(np.asarray(H, float)), np.asarray(h, float).ravel())
                           for H, h in obstacles]
         for H, h in self.obstacles:
@@ -216,9 +219,15 @@ class HybridController:
                     u_init = None
             cur = self.plan.modes[min(self._plan_step + 1, len(self.plan.modes) - 1)] \
                 if self.plan is not None and self.plan.modes else None
-            sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
-                                          g["x_ref"], g["u_ref"], self.E, u_init=u_init,
-                                          current_mode=cur, max_iter=self.mode_iterations)
+            args = (x_bar, g["locate"], g["allowed"], g["terminal"], g["x_ref"], g["u_ref"], self.E)
+            sol = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur,
+                                          max_iter=self.mode_iterations[0])
+            for k in self.mode_iterations[1:]:          # not solved as posed: iterate longer
+                if sol.status == Status.OPTIMAL:
+                    break
+                again = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur, max_iter=k)
+                if again.status == Status.OPTIMAL or (sol.status not in SOLVED and again.ok):
+                    sol = again
         return sol
 
     def _shift_certified(self, x) -> bool:
