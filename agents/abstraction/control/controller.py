@@ -95,7 +95,8 @@ class HybridController:
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
     (``TubeMPC.solve_sequence(max_iter=...)``), or increasing counts tried in turn while the
-    plan is not solved as posed (OPTIMAL): the iteration's first QPs are then cache hits. obstacles: state polytopes (H, h), H y <= h, that
+    plan is not solved as posed (OPTIMAL) and no certified plan goes on (``sound_plan``): the
+    iteration's first QPs are then cache hits. obstacles: state polytopes (H, h), H y <= h, that
     the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
     inside the domain.
     """
@@ -196,9 +197,11 @@ class HybridController:
         Z = self.mpc.fixed_tube(md) if md is not None and self.mpc._K is not None else None
         return None if Z is None else Z[0]
 
-    def _solve(self, x_bar, shifted=False):
+    def _solve(self, x_bar, shifted=False, longer=True):
         """Solve for the goal from the nominal ``x_bar``; ``shifted``: the nominal and error set
-        are the previous solution's step 1 (no re-initialisation, no fallback in between)."""
+        are the previous solution's step 1 (no re-initialisation, no fallback in between);
+        ``longer``: iterate the modes longer where the plan is not solved as posed
+        (``mode_iterations``; the caller skips it where a certified plan goes on anyway)."""
         g = self._goal
         if not g:
             raise ValueError("call set_transition(...) before step()")
@@ -222,7 +225,7 @@ class HybridController:
             args = (x_bar, g["locate"], g["allowed"], g["terminal"], g["x_ref"], g["u_ref"], self.E)
             sol = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur,
                                           max_iter=self.mode_iterations[0])
-            for k in self.mode_iterations[1:]:          # not solved as posed: iterate longer
+            for k in self.mode_iterations[1:] if longer else ():   # not solved as posed
                 if sol.status == Status.OPTIMAL:
                     break
                 again = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur, max_iter=k)
@@ -323,14 +326,15 @@ class HybridController:
             reinit = True
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-        sol = self._solve(self.x_bar, shifted=not reinit)
+        longer = not self._shift_certified(x)       # else a plan not solved as posed gives way
+        sol = self._solve(self.x_bar, shifted=not reinit, longer=longer)
         if sol.status != Status.OPTIMAL and not reinit:
             # the propagated nominal's problem failed or was not solved as posed (a shortened
             # horizon, relaxed): re-solved from the measured state with E_0 = {0} it may be; the
             # propagated solution is kept where that is no better
             x_bar_prop, E_prop = self.x_bar, self.E
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-            fresh = self._solve(self.x_bar)
+            fresh = self._solve(self.x_bar, longer=longer)
             if fresh.status == Status.OPTIMAL or not sol.ok:
                 sol, reinit = fresh, True
             else:
