@@ -250,9 +250,7 @@ def test_mode_iterations_bound_the_iteration_qps():
     assert ctrl.step(x)[1].solution.mode_iterations == 1
     with pytest.raises(ValueError, match="mode_iterations"):
         HybridController(mpc, mode_iterations=0)
-    with pytest.raises(ValueError, match="mode_iterations"):
-        HybridController(mpc, mode_iterations=(5, 3))     # counts tried in turn must increase
-    assert HybridController(mpc, mode_iterations=[1, 4]).mode_iterations == (1, 4)
+
 
 
 @pytest.mark.parametrize("with_terminal", [True, False])

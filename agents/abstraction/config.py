@@ -119,9 +119,10 @@ class ControlConfig:
                                         # "auto": "target" where it reaches the target on the
                                         # model, else "trajectory" with its horizon found
                                         # (agents.abstraction.identify)
-    mode_iterations: tuple = (3, 5)     # most QPs of the mode-sequence iteration per step, tried
-                                        # in turn while the plan is not solved as posed
-                                        # (control/controller.py; tube_mpc.py, solve_sequence)
+    mode_iterations: int = 5            # most QPs of the mode-sequence iteration per step
+                                        # (control/tube_mpc.py, solve_sequence; 3 is faster, but
+                                        # the vehicle then reached in 38 of 40 episodes, not 39:
+                                        # docs/experiments.md)
     warm_up: bool = True                # after learning, run the controller on the model from
                                         # the initial set: cells, gains and margins offline
                                         # (AbstractionAgent.warm_up)
@@ -161,7 +162,7 @@ SECTIONS = {"data": DataConfig, "model": ModelConfig, "error_bound": ErrorBoundC
             "cells": CellsConfig, "planning": PlanningConfig, "control": ControlConfig,
             "trajectory": TrajectoryConfig}
 _TUPLES = {("model", "hidden"), ("control", "q_weights"), ("control", "r_weights"),
-           ("control", "gain_q"), ("control", "gain_r"), ("control", "mode_iterations")}
+           ("control", "gain_q"), ("control", "gain_r")}
 
 # flat field names of earlier versions (and of preset overrides) -> (section, field)
 FLAT_NAMES = {name: (sec, name) for sec, cls in SECTIONS.items() for name in

@@ -49,7 +49,7 @@ from typing import Callable
 
 import numpy as np
 
-from .status import SOLVED, Status
+from .status import Status
 from .tube import Terminal, affine_map, mode_key, reduce_zonotope
 from .tube_mpc import MPCSolution, TubeMPC
 
@@ -94,9 +94,7 @@ class HybridController:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
-    (``TubeMPC.solve_sequence(max_iter=...)``), or increasing counts tried in turn while the
-    plan is not solved as posed (OPTIMAL) and no certified plan goes on (``sound_plan``): the
-    iteration's first QPs are then cache hits. obstacles: state polytopes (H, h), H y <= h, that
+    (``TubeMPC.solve_sequence(max_iter=...)``). obstacles: state polytopes (H, h), H y <= h, that
     the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
     inside the domain.
     """
@@ -104,12 +102,10 @@ class HybridController:
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
-                 sound_plan: bool | None = None, mode_iterations=(3, 5), obstacles=()):
-        its = (mode_iterations,) if np.isscalar(mode_iterations) else tuple(mode_iterations)
-        if not its or any(int(k) != k or k < 1 for k in its) or list(its) != sorted(its):
-            raise ValueError("mode_iterations must be a positive integer or increasing positive "
-                             f"integers, got {mode_iterations!r}")
-        self.mode_iterations = tuple(int(k) for k in its)
+                 sound_plan: bool | None = None, mode_iterations: int = 5, obstacles=()):
+        if int(mode_iterations) != mode_iterations or mode_iterations < 1:
+            raise ValueError(f"mode_iterations must be a positive integer, got {mode_iterations!r}")
+        self.mode_iterations = int(mode_iterations)
         self.obstacles = [(np.atleast_2d(np.asarray(H, float)), np.asarray(h, float).ravel())
                           for H, h in obstacles]
         for H, h in self.obstacles:
@@ -197,11 +193,9 @@ class HybridController:
         Z = self.mpc.fixed_tube(md) if md is not None and self.mpc._K is not None else None
         return None if Z is None else Z[0]
 
-    def _solve(self, x_bar, shifted=False, longer=True):
+    def _solve(self, x_bar, shifted=False):
         """Solve for the goal from the nominal ``x_bar``; ``shifted``: the nominal and error set
-        are the previous solution's step 1 (no re-initialisation, no fallback in between);
-        ``longer``: iterate the modes longer where the plan is not solved as posed
-        (``mode_iterations``; the caller skips it where a certified plan goes on anyway)."""
+        are the previous solution's step 1 (no re-initialisation, no fallback in between)."""
         g = self._goal
         if not g:
             raise ValueError("call set_transition(...) before step()")
@@ -222,15 +216,9 @@ class HybridController:
                     u_init = None
             cur = self.plan.modes[min(self._plan_step + 1, len(self.plan.modes) - 1)] \
                 if self.plan is not None and self.plan.modes else None
-            args = (x_bar, g["locate"], g["allowed"], g["terminal"], g["x_ref"], g["u_ref"], self.E)
-            sol = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur,
-                                          max_iter=self.mode_iterations[0])
-            for k in self.mode_iterations[1:] if longer else ():   # not solved as posed
-                if sol.status == Status.OPTIMAL:
-                    break
-                again = self.mpc.solve_sequence(*args, u_init=u_init, current_mode=cur, max_iter=k)
-                if again.status == Status.OPTIMAL or (sol.status not in SOLVED and again.ok):
-                    sol = again
+            sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
+                                          g["x_ref"], g["u_ref"], self.E, u_init=u_init,
+                                          current_mode=cur, max_iter=self.mode_iterations)
         return sol
 
     def _shift_certified(self, x) -> bool:
@@ -326,15 +314,14 @@ class HybridController:
             reinit = True
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-        longer = not self._shift_certified(x)       # else a plan not solved as posed gives way
-        sol = self._solve(self.x_bar, shifted=not reinit, longer=longer)
+        sol = self._solve(self.x_bar, shifted=not reinit)
         if sol.status != Status.OPTIMAL and not reinit:
             # the propagated nominal's problem failed or was not solved as posed (a shortened
             # horizon, relaxed): re-solved from the measured state with E_0 = {0} it may be; the
             # propagated solution is kept where that is no better
             x_bar_prop, E_prop = self.x_bar, self.E
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-            fresh = self._solve(self.x_bar, longer=longer)
+            fresh = self._solve(self.x_bar)
             if fresh.status == Status.OPTIMAL or not sol.ok:
                 sol, reinit = fresh, True
             else:
