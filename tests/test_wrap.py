@@ -258,14 +258,18 @@ def test_minari_dataset_recorded_on_the_wrapped_env(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     env = minari.DataCollector(pendulum(steps=30))
     env.reset(seed=0)
-    for _ in range(80):
+    env.action_space.seed(0)
+    ends = []                                      # steps after which an episode ended
+    for t in range(80):
         *_, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
+            ends.append(t)
             env.reset()
     dataset = env.create_dataset(dataset_id="na/pendulum-random-v0", algorithm_name="random")
     X, U, Xn, source = as_transitions(dataset, 2, 1)
     assert source == "minari na/pendulum-random-v0" and X.shape == (80, 2) and U.shape == (80, 1)
-    assert np.isclose(Xn[:-1], X[1:]).all(axis=1).mean() > 0.9   # steps chain within episodes
+    chained = np.isclose(Xn[:-1], X[1:]).all(axis=1)  # steps chain within episodes, in order
+    assert set(np.flatnonzero(~chained)) <= set(ends) and chained.sum() >= 79 - len(ends)
     set_state = RecordingSetState()              # learning from it never resets to a state
     agent = AbstractionAgent(pendulum(set_state=set_state), preset("pendulum", "quick", **SMALL))
     agent.learn(seed=0, data=dataset)
