@@ -238,7 +238,7 @@ class AbstractionAgent:
         task = self.task
         starts = [np.asarray(task.initial_state, float)]
         box = getattr(task, "initial_box", None)
-        if box is not None and self._tracker is None:    # a trajectory re-optimised per start: no
+        if box is not None and self._tracker is None:    # (a trajectory is re-optimised per start)
             starts += [np.asarray(box.low, float), np.asarray(box.high, float)]
         budget = identify.episode_budget(self.env)
         steps = [identify.model_reaches(self, budget, x0)[1] for x0 in starts]
