@@ -52,6 +52,26 @@ def test_bound_covers_sampled_deviation_and_vanishes_without_a_tube(hidden):
     assert hit > 0          # the tubes do reach other cells: the check is not vacuous
 
 
+@pytest.mark.parametrize("hidden", [(12,), (8, 6)])
+def test_the_closed_loop_form_is_the_bound_of_the_joint_tube(hidden):
+    """The tube-MPC's form (G_x - G_u K cached per mode, then from_support) equals bound() on the
+    joint tube [E; -K E] of the error set E under u = u_bar - K e."""
+    net = _net(hidden)
+    cx = CellComplex(net, -np.ones(3), np.ones(3))
+    dev = NetworkDeviation(net)
+    rng = np.random.default_rng(3)
+    n = net.n_state
+    K = rng.normal(size=(3 - n, n))
+    reached = 0
+    for cell in cx.enumerate()[:8]:
+        E = 0.2 * rng.normal(size=(n, 5))
+        GK, active, m = dev.closed_loop_rows(cell, K)
+        fast = dev.from_support(active, m, np.abs(GK @ E) @ np.ones(E.shape[1]))
+        assert np.allclose(fast, dev.bound(cell, np.vstack([E, -K @ E])), rtol=1e-12, atol=1e-14)
+        reached += bool(fast.max() > 0)
+    assert reached > 0              # some tubes reach another neuron: the comparison is not 0 = 0
+
+
 def test_one_layer_bound_is_the_per_neuron_formula():
     net = _net((10,))
     cx = CellComplex(net, -np.ones(3), np.ones(3))

@@ -243,8 +243,9 @@ class TubeMPC:
         if tube not in ("stagewise", "fixed", "auto", "one_step"):
             raise ValueError(f"tube must be 'stagewise', 'fixed', 'auto' or 'one_step', got {tube!r}")
         self.tube, self.solver = tube, check_solver(solver)
-        # deviation.bound(mode, J): the network's departure from the mode's affine map on the mode
-        # + the joint tube (``model.deviation.NetworkDeviation``), added to W stage by stage
+        # the network's departure from the mode's affine map on the mode + the joint tube
+        # (``model.deviation.NetworkDeviation``: closed_loop_rows, from_support), added to W stage
+        # by stage
         if deviation is not None and tube not in ("stagewise", "one_step"):
             raise ValueError(f"a network-deviation bound needs tube='stagewise', got tube={tube!r}")
         self.deviation = deviation

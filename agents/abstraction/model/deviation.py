@@ -86,18 +86,12 @@ class NetworkDeviation:
         G, active, m = self.margins(mode)
         return self.from_support(active, m, np.abs(G @ J).sum(1))   # h_T(G_j), T symmetric
 
-    def bound_closed_loop(self, mode, K, E) -> np.ndarray:
-        """``bound(mode, [E; -K E])``: the joint tube of the error set with generators E (n x q)
-        under u = u_bar - K e (G [E; -K E] = (G_x - G_u K) E, ``closed_loop_rows``)."""
-        if E.size == 0:
-            return np.zeros(self.network.n_state)
-        GK, active, m = self.closed_loop_rows(mode, K)
-        return self.from_support(active, m, np.abs(GK @ E) @ np.ones(E.shape[1]))
-
     def closed_loop_rows(self, mode, K) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(G_x - G_u K, active, m): the pattern pre-activations' linear part on the error under
         u = u_bar - K e, the pattern bits and the margins (``margins``); cached per mode key
-        and gain (the tube-MPC's inner loop)."""
+        and gain. For the joint tube of an error set with generators E, G [E; -K E] =
+        (G_x - G_u K) E, so ``from_support(active, m, |(G_x - G_u K) E| 1)`` is
+        ``bound(mode, [E; -K E])`` (the tube-MPC's inner loop, ``control.condensed``)."""
         G, active, m = self.margins(mode)
         key = getattr(mode, "key", None)
         hit = self._closed.get(key) if key is not None else None
