@@ -634,6 +634,14 @@ class TubeMPC:
         slack = sol.info["_b"][extra] - prob.G[extra] @ v
         return bool((slack > tol * (1.0 + np.abs(sol.info["_b"][extra]))).all())
 
+    def _input_box_steps(self, modes, terminal) -> int:
+        """How many leading steps of the iteration's QP over ``modes`` (no cell rows) keep a
+        non-empty input box once tightened by the tube (K_i E_i, for E_0 = {0}); len(modes) where
+        all do."""
+        prob = self._problem(modes, terminal, False, terminal is not None)
+        empty = np.flatnonzero((prob.lb0[:len(modes) * self.m] > prob.ub0[:len(modes) * self.m]))
+        return int(empty[0] // self.m) if empty.size else len(modes)
+
     # ------------------------------------------------------------ mode-sequence iteration
     def rollout_modes(self, x0, u_seq, locate: Callable, allowed: Callable | None = None,
                       fallback_mode=None, with_replaced: bool = False):
@@ -766,14 +774,21 @@ class TubeMPC:
                     fast.info["shortcut"] = True
                     fast.solve_time = time.perf_counter() - t_start
                     return fast
-        it, same = 0, False
+        it, same, k_it = 0, False, N        # k_it: the steps the iteration's QPs span
         for it in range(1, max_iter + 1):
-            s = self.solve(x0, modes, terminal, x_ref, u_ref, error_set, cell_constraints=False,
-                           terminal_soft=terminal is not None)
+            s = self.solve(x0, modes[:k_it], terminal, x_ref, u_ref, error_set,
+                           cell_constraints=False, terminal_soft=terminal is not None)
             qp_solves += 1; qp_it += s.qp_iterations
             if not s.ok:
-                break
-            new_modes, _ = self.rollout_modes(x0, s.u_bar, locate, allowed, current_mode)
+                # where the tube empties the tightened input box before step N, no QP over N
+                # steps exists whatever the modes: iterate over the steps before that instead
+                k = self._input_box_steps(modes, terminal) if k_it == N else 0
+                if not 0 < k < k_it:
+                    break
+                k_it = k
+                continue
+            U_it = s.u_bar if k_it == N else np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])
+            new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
             same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
             modes = new_modes
             if same:
