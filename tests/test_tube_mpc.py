@@ -473,3 +473,25 @@ def test_infeasible_rollout_is_repaired_by_holding_the_feasible_prefixs_cell():
     for i in range(s.horizon):
         z = np.concatenate([s.x_bar[i], s.u_bar[i]])
         assert s.modes[i].contains(z, tol=1e-7) and locate(z) is s.modes[i]
+
+
+def test_iteration_runs_over_the_steps_before_the_tube_empties_the_input_box():
+    """With a gain whose closed loop diverges, the stage-wise tube empties the tightened input box
+    before step N, so no QP over N steps exists: the mode-sequence iteration then runs over the
+    steps before that, and its plan moves on through the cells toward the goal instead of keeping
+    the initial modes (those of u_ref held: the start cell)."""
+    cells = pwa_cells()
+
+    def locate(z):
+        return next((m for m in cells if m.contains(z, tol=1e-9)), None)
+
+    mpc = TubeMPC(np.diag([10.0, 1.0]), 0.1 * np.eye(1), P=np.diag([50.0, 5.0]), horizon=25,
+                  x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1], w_bound=[1e-3, 1e-3],
+                  gain=np.array([[-2.0, -2.0]]))
+    x, goal = np.array([-1.7, 0.0]), np.array([1.5, 0.0])
+    prob = mpc._problem([cells[0]] * 25, None, False, False)
+    assert (prob.lb0 > prob.ub0).any()                  # no 25-step QP: the input box empties
+    sol = mpc.solve_sequence(x, locate, x_ref=goal, shortcut=False)
+    assert sol.ok and sol.mode_iterations > 1
+    assert sol.u_bar[0, 0] > 0.5                        # it drives toward the goal
+    assert sol.modes[-1].key != "cell0"                 # and plans into the next cell
