@@ -70,10 +70,10 @@ A mode's gain, affine map and cell rows are cached per mode key (a mode is immut
 Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): roll the current input
 sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
 are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
-terminal soft), repeat until the modes agree (where the tube empties the tightened input box before step N, so that no
-QP over N steps exists, the iteration runs over the steps before that, its inputs held beyond); then
-solve once with every step constrained to its
-mode's tightened polytope, and the last predicted state in a mode too (the caller's terminal set,
+terminal soft), repeat until the modes agree (where the tube empties the tightened input box
+before step N, so that no QP over N steps exists, the iteration runs over the steps before that,
+its last input held beyond); then solve once with every step constrained to its mode's tightened
+polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
 of u_ref held are tried.  Where a candidate is infeasible over the full horizon, its longest
