@@ -60,6 +60,9 @@ class EpisodeRecord:
             "control_effort": self.control_effort,
             "return": self.episode_return,
             "controller_ms_median": float(np.median(self.controller_ms)) if self.controller_ms else None,
+            # the agent's per-step certification (abstraction agent; None for the RL baselines)
+            "certified_step_rate": float(np.mean([bool(s["certified"]) for s in self.agent_log]))
+            if self.agent_log and all("certified" in s for s in self.agent_log) else None,
         }
 
 

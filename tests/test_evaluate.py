@@ -67,6 +67,11 @@ def test_pendulum_quick_run_writes_the_schema_and_reaches(tmp_path, monkeypatch)
         assert key in res["timing"], key
     assert res["success_rate"] == 1.0
     assert res["model_validity_rate"] == 1.0
+    # each episode's certified rate, weighted by its steps, is the benchmark's
+    eps = res["per_episode"]
+    steps = sum(e["steps"] for e in eps)
+    assert sum(e["certified_step_rate"] * e["steps"] for e in eps) / steps == \
+        pytest.approx(res["certified_step_rate"])
     assert (tmp_path / "pendulum" / "table.md").read_text().startswith("### Table 3")
     for fig in ("fig17_theta_tube.png", "fig18_phase.png", "partition.png", "loss.png"):
         assert (tmp_path / "pendulum" / fig).stat().st_size > 1000, fig

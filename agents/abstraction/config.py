@@ -253,8 +253,14 @@ _VEHICLE_PLANNING = dict(slice="input", heuristic="geodesic", compare=True)
 # The leg's one-step velocity error (W) is of the order of what the torque limits can change in a
 # step (about 0.01-0.03 m/s): as for the vehicle, the nominal restarts at the measured state every
 # step and only the safety rows (domain walls) are tightened; else the stage-wise tube empties the
-# tightened input box within 2 steps and every QP is infeasible.
-_LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety")
+# tightened input box within 2 steps and every QP is infeasible. What this certifies is the next
+# step (x_bar_1 + W inside the tightened walls), so every later step keeps that one-step margin W
+# (tube="one_step"): a stage-wise tube there certified nothing more, and where the cells' closed
+# loop contracts slowly (rho(A - B K) 0.98) it outgrew the gap between the target and the domain
+# wall within the horizon, leaving 88 % of one seed's steps on shortened horizons (20 seeds:
+# 92.4 % certified with it, 99.6 % without; docs/experiments.md).
+_LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety",
+                    tube="one_step")
 _SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
                         q_weights=(1.0, 0.01), reinit="always", tighten="safety")
 _PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory_tube="one_step",
