@@ -230,3 +230,17 @@ def test_tracked_steps_count_as_certified_only_where_the_tube_holds_along_the_tr
     tracker.min_horizon = 10 ** 6                  # no re-optimisation: the step stays on s
     u, info = tracker.step(s.x_bar[1] + 10 * mpc.eps)   # outside the tube
     assert not tracker.last_in_tube and not info.certified
+
+
+def test_a_warm_started_start_samples_only_where_the_warm_start_is_not_certified(swing):
+    """``start`` from a state near the solution's start, warm-started with its inputs, optimises
+    from them alone when that is certified (no sampled start is optimised); without a warm start
+    it optimises the sampled starts as well."""
+    mpc, s = swing
+    assert s.status == "optimal"
+    sampling = dict(samples=20, pieces=3, keep=2, seed=0)
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], sampling=sampling)
+    warm = tracker.start(np.array([0.02, 0.0]), u_init=s.u_bar)
+    assert warm.status == "optimal" and warm.info["starts"] == 1
+    cold = tracker.start(np.array([0.02, 0.0]))
+    assert cold.info["starts"] == 1 + sampling["keep"]

@@ -872,7 +872,8 @@ class AbstractionAgent:
 
     def _start_trajectory(self, x0) -> None:
         """Start tracking from x0: the offline trajectory when it starts at x0, else one
-        re-optimised from x0, warm-started with the offline inputs."""
+        re-optimised from x0, warm-started with the offline inputs (the sampled starts only where
+        that is not certified: ``TrajectoryTracker.reoptimise``)."""
         s = self.trajectory
         if s is not None and s.ok and np.array_equal(s.x_bar[0], x0):
             self._tracker.start(x0, solution=s)

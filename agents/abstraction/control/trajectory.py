@@ -37,7 +37,9 @@ last allowed mode, as ``TubeMPC.rollout_modes`` does.
 **Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
 measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
 of the trajectory is re-optimised from the measured state (shrinking horizon, warm-started with
-the remaining inputs; the sampled starts too if that gives no certified trajectory).  With
+the remaining inputs; the sampled starts too if that gives no certified trajectory:
+``reoptimise``; ``start`` with a warm start does the same, e.g. an episode that starts elsewhere
+than the offline trajectory, warm-started with its inputs).  With
 ``tube="one_step"`` (its margin holds for one step only) it is re-optimised at every step, as
 the receding-horizon controller re-solves.  With fewer than ``min_horizon`` steps left it is no
 longer re-optimised; when it is used up, ``step`` returns None and the agent's receding-horizon
@@ -234,11 +236,22 @@ class TrajectoryTracker:
                                    self.terminal, u_inits=(u_init,), horizon=horizon,
                                    max_iter=self.max_iter, **sampling)
 
+    def reoptimise(self, x0, u_init, horizon=None) -> MPCSolution:
+        """The trajectory from x0 warm-started with ``u_init`` alone, and only where that is not
+        certified (OPTIMAL) from the sampled starts too (``optimise``)."""
+        new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
+        if new.status != Status.OPTIMAL and self.sampling.get("samples"):
+            new = self.optimise(x0, u_init=u_init, horizon=horizon)
+        return new
+
     def start(self, x0, u_init=None, solution: MPCSolution | None = None) -> MPCSolution:
-        """Track from step 0 the given ``solution`` (made from x0), else one optimised from x0
-        (warm start ``u_init``)."""
+        """Track from step 0 the given ``solution`` (made from x0), else one optimised from x0:
+        with a warm start ``u_init`` by ``reoptimise``, without one from u_ref held and the sampled
+        starts."""
         self._rng = np.random.default_rng(self._seed)
-        self.solution = self.optimise(x0, u_init) if solution is None else solution
+        if solution is None:
+            solution = self.optimise(x0) if u_init is None else self.reoptimise(x0, u_init)
+        self.solution = solution
         self.t, self._offset, self.reoptimisations = 0, 0, 0
         self.last_in_tube, self.last_x_pred = None, None
         return self.solution
@@ -266,9 +279,7 @@ class TrajectoryTracker:
         self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
         reoptimised = False
         if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
-            new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k, sample=False)
-            if new.status != Status.OPTIMAL and self.sampling.get("samples"):
-                new = self.optimise(x, u_init=s.u_bar[k:], horizon=s.horizon - k)
+            new = self.reoptimise(x, s.u_bar[k:], horizon=s.horizon - k)
             self.reoptimisations += 1
             reoptimised = True
             if new.ok:
