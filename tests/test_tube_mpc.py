@@ -495,3 +495,24 @@ def test_iteration_runs_over_the_steps_before_the_tube_empties_the_input_box():
     assert sol.ok and sol.mode_iterations > 1
     assert sol.u_bar[0, 0] > 0.5                        # it drives toward the goal
     assert sol.modes[-1].key != "cell0"                 # and plans into the next cell
+
+
+def test_the_qp_cache_keeps_the_recently_used_within_its_memory():
+    """The condensed QPs kept for re-use: least recently used out, within cache_mb."""
+    cells = pwa_cells()
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    kw = dict(horizon=6, x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1], u_high=[1],
+              w_bound=[1e-4, 1e-4], gain=K)
+    size = TubeMPC(np.eye(2), np.eye(1), **kw)._problem([cells[0]] * 6, None, True, False).nbytes
+    mpc = TubeMPC(np.eye(2), np.eye(1), cache_mb=2.5 * size / 2 ** 20, **kw)   # two fit
+    a, b, c = ([cells[j]] * 6 for j in range(3))
+    pa = mpc._problem(a, None, True, False)
+    mpc._problem(b, None, True, False)
+    assert mpc._problem(a, None, True, False) is pa          # a hit, and now the most recent
+    mpc._problem(c, None, True, False)                        # b is the least recently used
+    kept = {key[0][0] for key in mpc._cache}
+    assert kept == {"cell0", "cell2"}
+    assert mpc._cache_bytes == sum(p.nbytes for p in mpc._cache.values()) <= 2.5 * size
+    with pytest.raises(ValueError, match="cache_mb"):
+        TubeMPC(np.eye(2), np.eye(1), cache_mb=0, **kw)

@@ -69,6 +69,13 @@ class CondensedQP:
     box0: np.ndarray                # tube half-widths per step for E_0 = {0}
     deviation: np.ndarray           # (Nt, n) network-deviation bound added to W per step
 
+    @property
+    def nbytes(self) -> int:
+        """The memory it holds, roughly: its arrays, and H and the rows of the QP twice (the
+        QP's copies and the solver workspace's)."""
+        arrays = sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray))
+        return arrays + 2 * (self.qp.H.nbytes + self.qp.A.nbytes)
+
 
 def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> CondensedQP:
     """The condensed QP of ``mpc`` (a TubeMPC) over ``modes`` (module docstring); ``Zfix``: the

@@ -206,12 +206,14 @@ class TubeMPC:
     ("fixed" needs a constant gain with rho(A - B K) < 1 for every mode; "auto" picks it when
     possible).  solver: the QP solver, "daqp" (direct, cached workspaces) or any other of
     ``qp.installed_solvers()`` (through qpsolvers; ValueError naming the installed ones
-    otherwise).  soft_weight: exact-penalty weight of terminal slack.
+    otherwise).  soft_weight: exact-penalty weight of terminal slack.  cache_mb: the memory the
+    condensed QPs kept for re-use may take (``CondensedQP.nbytes``; least recently used out; a
+    hold near many cell faces re-visits hundreds of mode sequences, 50-300 kB each).
     """
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 max_cache=256, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
+                 cache_mb: float = 256.0, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
                  guards: Callable | None = None, deviation=None):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
@@ -253,8 +255,10 @@ class TubeMPC:
         self.deviation = deviation
         self.soft_weight = float(soft_weight)
         self.terminal_tol = float(terminal_tol)
-        self._cache: dict = {}
-        self._max_cache = max_cache
+        if not cache_mb > 0:
+            raise ValueError(f"cache_mb must be positive, got {cache_mb!r}")
+        self._cache: dict = {}     # QP key -> CondensedQP, least recently used first
+        self._cache_bytes, self._cache_limit = 0, float(cache_mb) * 2 ** 20
         # tighten_rows(mode) -> bool per row of the mode's polytope (True: tighten by the tube);
         # default all rows. Rows left untightened bind the nominal only (see module docstring).
         self.tighten_rows = tighten_rows
@@ -420,13 +424,14 @@ class TubeMPC:
     def _problem(self, modes, terminal, cell_constraints, soft, key=None) -> CondensedQP:
         if key is None:
             key = self._key(tuple(mode_key(md) for md in modes), terminal, cell_constraints, soft)
-        prob = self._cache.get(key)
+        prob = self._cache.pop(key, None)       # least recently used out: re-inserted last
         if prob is None:
             Zfix = self._use_fixed(modes)
             prob = condense(self, modes, terminal, cell_constraints, soft, Zfix, keys=key[0])
-            if len(self._cache) >= self._max_cache:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = prob
+            self._cache_bytes += prob.nbytes
+            while self._cache and self._cache_bytes > self._cache_limit:
+                self._cache_bytes -= self._cache.pop(next(iter(self._cache))).nbytes
+        self._cache[key] = prob
         return prob
 
     def _refs(self, x_ref, u_ref):
