@@ -299,11 +299,13 @@ def test_a_propagated_nominal_not_solved_as_posed_is_re_solved_from_the_measured
     assert np.allclose(info.x_bar, x_bar_before)
 
 
-@pytest.mark.parametrize("sound", [True, False])
-def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound):
+@pytest.mark.parametrize("sound, span", [(True, 12), (False, 12), (False, 3)])
+def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound, span):
     """Every cell row tightened (``sound_plan=True``): a new solution that is only shortened gives
     way to the previous OPTIMAL plan's next step, certified while x is in its tube, with K_e
-    acting; without a sound plan the shortened solution is taken and is not certified."""
+    acting; without a sound plan the shortened solution is taken and is not certified -- unless
+    it spans fewer steps than are left of the previous plan (3 < 11), which then goes on,
+    uncertified."""
     from agents.abstraction.control.status import Status
 
     mode, mpc = make(N=12)
@@ -317,15 +319,15 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound):
 
     def shortened(*args, **kwargs):
         sol = solve(*args, **kwargs)
-        sol.status = Status.SHORT_HORIZON
+        sol.status, sol.horizon = Status.SHORT_HORIZON, span
         return sol
 
     mpc.solve = shortened
     A, B, c = affine_map(mode)
     x = A @ x + B @ u + c + np.array([0.001, -0.001])      # inside the plan's tube (|w| <= eps)
     u, info = ctrl.step(x)
-    if sound:
-        assert info.status == "fallback_shifted" and info.certified
+    if sound or span < 11:
+        assert info.status == "fallback_shifted" and info.certified == sound
         assert np.allclose(u, plan.u_bar[1] - ctrl._gain(mode) @ (x - plan.x_bar[1]))
     else:
         assert info.status == "short_horizon" and not info.certified

@@ -35,7 +35,11 @@ Scheme (tube-MPC with a propagated nominal):
   holds along all its steps under u = u_bar_k - K_e (x - x_bar_k) (``model.deviation``; the
   classical tube-MPC argument where every row is tightened), so K_e acts there and the plan stays
   a certified fallback; such a step is also taken instead of a new solution that is not solved
-  as posed (shortened, relaxed).
+  as posed (shortened, relaxed). Without a sound plan the last plan solved as posed goes on
+  (uncertified, FALLBACK_SHIFTED) instead of a new one not solved as posed where more of it is
+  left than the new one spans and x lies in its tube: a shortened plan certifies its few steps,
+  not that the state can be stopped after them (parking under ``auto`` accelerated toward a car
+  on a 1-step plan, and the next step could not brake in time).
 
 Goals (``set_transition``): ``mode`` + ``terminal`` (paper's one-cell transition, shortest horizon
 scheme), ``modes`` (an explicit sequence, truncated/extended with its last mode to the horizon),
@@ -221,14 +225,18 @@ class HybridController:
                                           current_mode=cur, max_iter=self.mode_iterations)
         return sol
 
-    def _shift_certified(self, x) -> bool:
-        """With a sound plan (``sound_plan``): whether the last plan was solved as posed, has a next
-        step, and x lies in its tube there -- its next step is then certified (module docstring),
-        and is preferred to a new plan that is not (shortened, relaxed)."""
+    def _shift_preferred(self, x, new: MPCSolution) -> bool:
+        """Whether the last plan goes on instead of ``new`` (solved, not as posed: shortened or
+        relaxed): the last plan was solved as posed, has a next step, and x lies in its tube
+        there; and either the plan is sound (``sound_plan``: that next step is certified, module
+        docstring) or more of it is left than ``new`` spans (not certified either way, but its
+        continuation is the longer one the model allows: a shortened plan certifies its few
+        steps, not that the state can be stopped after them)."""
         p, k = self.plan, self._plan_step + 1
-        return bool(self.sound_plan and p is not None and p.status == Status.OPTIMAL
+        return bool(p is not None and p.status == Status.OPTIMAL
                     and p.u_bar is not None and k < len(p.u_bar) and p.tube_halfwidth is not None
-                    and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol))
+                    and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol)
+                    and (self.sound_plan or len(p.u_bar) - k > new.horizon))
 
     def _without_solution(self, x):
         """(status, u_bar, mode) when neither a solution nor a shifted plan exists: the
@@ -330,8 +338,8 @@ class HybridController:
             self.reinits += 1
         qp_it = sol.qp_iterations
         certified = False
-        # a new plan not solved as posed gives way to the next step of a certified plan
-        declined = sol.ok and sol.status != Status.OPTIMAL and self._shift_certified(x)
+        # a new plan not solved as posed gives way to the next step of a plan that was
+        declined = sol.ok and sol.status != Status.OPTIMAL and self._shift_preferred(x, sol)
         if sol.ok and not declined:
             status = sol.status
             certified = status == Status.OPTIMAL
