@@ -213,8 +213,8 @@ class TubeMPC:
 
     def __init__(self, Q, R, *, horizon, x_low, x_high, u_low, u_high, w_bound, gain,
                  P=None, tube="stagewise", solver="daqp", soft_weight=1e5, terminal_tol=1e-6,
-                 cache_mb: float = 256.0, tighten_rows: Callable | None = None, tighten_inputs: bool = True,
-                 guards: Callable | None = None, deviation=None):
+                 cache_mb: float = 256.0, tighten_rows: Callable | None = None,
+                 tighten_inputs: bool = True, guards: Callable | None = None, deviation=None):
         x_low = np.asarray(x_low, dtype=float).ravel()
         n = x_low.size
         u_low = np.asarray(u_low, dtype=float).ravel()
@@ -646,7 +646,8 @@ class TubeMPC:
         non-empty input box once tightened by the tube (K_i E_i, for E_0 = {0}); len(modes) where
         all do."""
         prob = self._problem(modes, terminal, False, terminal is not None)
-        empty = np.flatnonzero((prob.lb0[:len(modes) * self.m] > prob.ub0[:len(modes) * self.m]))
+        nu = len(modes) * self.m
+        empty = np.flatnonzero(prob.lb0[:nu] > prob.ub0[:nu])
         return int(empty[0] // self.m) if empty.size else len(modes)
 
     # ------------------------------------------------------------ mode-sequence iteration
@@ -794,7 +795,8 @@ class TubeMPC:
                     break
                 k_it = k
                 continue
-            U_it = s.u_bar if k_it == N else np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])
+            U_it = s.u_bar if k_it == N else \
+                np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])   # last input held
             new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
             same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
             modes = new_modes
