@@ -516,3 +516,35 @@ def test_the_qp_cache_keeps_the_recently_used_within_its_memory():
     assert mpc._cache_bytes == sum(p.nbytes for p in mpc._cache.values()) <= 2.5 * size
     with pytest.raises(ValueError, match="cache_mb"):
         TubeMPC(np.eye(2), np.eye(1), cache_mb=0, **kw)
+
+
+@pytest.mark.parametrize("max_iter", [7, 8])
+def test_the_iteration_ends_where_all_its_iterations_would(max_iter):
+    """solve_sequence stops the mode-sequence iteration at a 2-cycle; its modes are those that
+    running all ``max_iter`` iterations gives (either parity), on random starts, goals and
+    initial inputs of the 4-cell PWA fixture (some of which cycle)."""
+    locate, mpc = _pwa_setup(horizon=25)
+    rng = np.random.default_rng(0)
+    compared = 0
+    for _ in range(200):
+        x = rng.uniform([-1.9, -1.2], [1.9, 1.2])
+        goal = rng.uniform([-1.9, -0.5], [1.9, 0.5])
+        u0 = rng.uniform(-1, 1, (25, 1))
+        modes, _ = mpc.rollout_modes(x, u0, locate)
+        for _ in range(max_iter):                       # every iteration, no shortcut
+            s = mpc.solve(x, modes, None, goal, None, cell_constraints=False)
+            if not s.ok:
+                break
+            new, _ = mpc.rollout_modes(x, s.u_bar, locate)
+            done = [m.key for m in new] == [m.key for m in modes]
+            modes = new
+            if done:
+                break
+        final = mpc.solve(x, modes, terminal_from_mode(modes[-1]), goal, None)
+        if not final.ok:
+            continue                                    # then other candidates are tried
+        sol = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False,
+                                 max_iter=max_iter)
+        assert [m.key for m in sol.modes] == [m.key for m in modes]
+        compared += 1
+    assert compared > 100

@@ -72,7 +72,8 @@ sequence through the piecewise model with the caller's ``locate(z)``; disallowed
 are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
 terminal soft), repeat until the modes agree (where the tube empties the tightened input box
 before step N, so that no QP over N steps exists, the iteration runs over the steps before that,
-its last input held beyond); then solve once with every step constrained to its mode's tightened
+its last input held beyond; a 2-cycle of sequences ends it on the one its remaining iterations
+would end on); then solve once with every step constrained to its mode's tightened
 polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
@@ -783,6 +784,7 @@ class TubeMPC:
                     fast.solve_time = time.perf_counter() - t_start
                     return fast
         it, same, k_it = 0, False, N        # k_it: the steps the iteration's QPs span
+        seen = []                           # (keys, k_it) of the sequences solved so far
         for it in range(1, max_iter + 1):
             s = self.solve(x0, modes[:k_it], terminal, x_ref, u_ref, error_set,
                            cell_constraints=False, terminal_soft=terminal is not None)
@@ -798,7 +800,15 @@ class TubeMPC:
             U_it = s.u_bar if k_it == N else \
                 np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])   # last input held
             new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
-            same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
+            keys = [mode_key(b) for b in modes]
+            new_keys = [mode_key(a) for a in new_modes]
+            same = new_keys == keys
+            if not same and len(seen) >= 1 and seen[-1] == (new_keys, k_it):
+                # a 2-cycle (the QP of the sequence before this one gave these modes back): the
+                # remaining iterations alternate, so end on the sequence they would end on
+                modes = new_modes if (max_iter - it) % 2 == 0 else modes
+                break
+            seen.append((keys, k_it))
             modes = new_modes
             if same:
                 break
