@@ -3,9 +3,10 @@
 For each benchmark and seed: learn the agent (``--preset``, default "default"; learning includes
 the offline warm-up, ``AbstractionAgent.warm_up``), run ``--episodes`` episodes from the fixed
 initial states of ``agents.evaluation.initial_states`` and print, per benchmark, the controller
-step's median / p99 / max (ms), the half control period it should stay under, the condensed QPs
-built per step (``control.condensed.condense``: one per new mode sequence), the mean time of one
-condensed-QP build, and the warm-up's seconds.
+step's median / p99 / max (ms), the half control period it should stay under, the p99 over the
+episodes after each agent's first (which builds the QPs of the sequences the real loop visits),
+the condensed QPs built per step (``control.condensed.condense``: one per new mode sequence), the
+mean time of one condensed-QP build, and the warm-up's seconds.
 
 python benchmarks/latency.py [--benchmark vehicle,pendulum,leg] [--seeds 1] [--episodes 2] [--json]
 
@@ -60,7 +61,7 @@ def bench(name: str, seeds: int, episodes: int, preset_name: str) -> dict:
 
     b = get_benchmark(name)
     env = gymnasium.make(b.env_id, **b.env_kwargs)
-    ms, warm, steps = [], [], 0
+    ms, later, warm, steps = [], [], [], 0     # later: the steps after each agent's first episode
     timer = _CondenseTimer()
     for seed in range(seeds):
         agent = AbstractionAgent(env, preset(name, preset_name)).learn(seed=seed)
@@ -70,12 +71,16 @@ def bench(name: str, seeds: int, episodes: int, preset_name: str) -> dict:
                 rec = run_episode(env, agent, seed=1000 * seed + k, initial_state=x0,
                                   success_kind=b.success_kind)
                 ms += list(rec.controller_ms)
+                if k > 0:
+                    later += list(rec.controller_ms)
                 steps += rec.steps
     a = np.asarray(ms)
     half_period_ms = 500.0 * env.unwrapped.task.dt
     return {"benchmark": name, "seeds": seeds, "episodes": seeds * episodes, "steps": steps,
             "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
             "max_ms": float(a.max()), "half_period_ms": half_period_ms,
+            # the first real episode builds the QPs of the mode sequences the real loop visits
+            "p99_after_first_episode_ms": float(np.percentile(later, 99)) if later else None,
             "condensed_per_step": timer.calls / max(steps, 1),
             "condense_ms": 1e3 * timer.seconds / max(timer.calls, 1),
             "warm_up_s": float(np.mean(warm))}
@@ -94,11 +99,12 @@ def main(argv=None):
         print(json.dumps(rows, indent=2))
         return
     print(f"{'benchmark':10s} {'median':>7s} {'p99':>7s} {'max':>7s} {'budget':>7s} "
-          f"{'QPs built/step':>14s} {'ms/build':>8s} {'warm-up s':>9s}")
+          f"{'p99 later':>9s} {'QPs built/step':>14s} {'ms/build':>8s} {'warm-up s':>9s}")
     for r in rows:
+        later = r["p99_after_first_episode_ms"]
         print(f"{r['benchmark']:10s} {r['median_ms']:7.2f} {r['p99_ms']:7.1f} {r['max_ms']:7.1f} "
-              f"{r['half_period_ms']:7.1f} {r['condensed_per_step']:14.2f} {r['condense_ms']:8.2f} "
-              f"{r['warm_up_s']:9.1f}")
+              f"{r['half_period_ms']:7.1f} {'-' if later is None else f'{later:.1f}':>9s} "
+              f"{r['condensed_per_step']:14.2f} {r['condense_ms']:8.2f} {r['warm_up_s']:9.1f}")
 
 
 if __name__ == "__main__":
