@@ -72,8 +72,10 @@ sequence through the piecewise model with the caller's ``locate(z)``; disallowed
 are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
 terminal soft), repeat until the modes agree (where the tube empties the tightened input box
 before step N, so that no QP over N steps exists, the iteration runs over the steps before that,
-its last input held beyond; a 2-cycle of sequences ends it on the one its remaining iterations
-would end on); then solve once with every step constrained to its mode's tightened
+its last input held beyond); from the second QP on the inputs are damped before the rollout,
+u <- u + ITERATION_DAMPING (u_QP - u) (the undamped iteration alternated between sequences without
+settling: on the vehicle, 20 seeds, 96.6 % of the steps certified undamped, 99.2 % damped by 1/2;
+docs/experiments.md); then solve once with every step constrained to its mode's tightened
 polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
@@ -107,6 +109,9 @@ from .qp import check_solver
 from .status import SOLVED, Status
 from .tube import (Terminal, affine_map, joint_polytope, mode_key, mrpi_outer, reduce_zonotope,  # noqa: F401
                    terminal_box, terminal_from_mode)
+
+#: the step toward each QP's inputs in the mode-sequence iteration from its second QP on
+ITERATION_DAMPING = 0.5
 
 __all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
            "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
@@ -784,7 +789,7 @@ class TubeMPC:
                     fast.solve_time = time.perf_counter() - t_start
                     return fast
         it, same, k_it = 0, False, N        # k_it: the steps the iteration's QPs span
-        seen = []                           # (keys, k_it) of the sequences solved so far
+        U_prev = U                          # the inputs the modes were rolled out from
         for it in range(1, max_iter + 1):
             s = self.solve(x0, modes[:k_it], terminal, x_ref, u_ref, error_set,
                            cell_constraints=False, terminal_soft=terminal is not None)
@@ -799,16 +804,11 @@ class TubeMPC:
                 continue
             U_it = s.u_bar if k_it == N else \
                 np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])   # last input held
+            if it >= 2:     # damped from the second QP on (module docstring)
+                U_it = U_prev + ITERATION_DAMPING * (U_it - U_prev)
+            U_prev = U_it
             new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
-            keys = [mode_key(b) for b in modes]
-            new_keys = [mode_key(a) for a in new_modes]
-            same = new_keys == keys
-            if not same and len(seen) >= 1 and seen[-1] == (new_keys, k_it):
-                # a 2-cycle (the QP of the sequence before this one gave these modes back): the
-                # remaining iterations alternate, so end on the sequence they would end on
-                modes = new_modes if (max_iter - it) % 2 == 0 else modes
-                break
-            seen.append((keys, k_it))
+            same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
             modes = new_modes
             if same:
                 break
