@@ -478,8 +478,8 @@ def test_infeasible_rollout_is_repaired_by_holding_the_feasible_prefixs_cell():
 def test_iteration_runs_over_the_steps_before_the_tube_empties_the_input_box():
     """With a gain whose closed loop diverges, the stage-wise tube empties the tightened input box
     before step N, so no QP over N steps exists: the mode-sequence iteration then runs over the
-    steps before that, and its plan drives toward the goal (u_ref held, the initial modes' input,
-    stands still)."""
+    steps before that, and its plan moves on through the cells toward the goal instead of keeping
+    the initial modes (those of u_ref held: the start cell)."""
     cells = pwa_cells()
 
     def locate(z):
@@ -494,6 +494,7 @@ def test_iteration_runs_over_the_steps_before_the_tube_empties_the_input_box():
     sol = mpc.solve_sequence(x, locate, x_ref=goal, shortcut=False)
     assert sol.ok and sol.mode_iterations > 1          # (the iteration stopped at its first QP)
     assert sol.u_bar[0, 0] > 0.5                        # it drives toward the goal
+    assert sol.modes[-1].key != "cell0"                 # and plans into the next cell
 
 
 def test_the_qp_cache_keeps_the_recently_used_within_its_memory():
@@ -520,7 +521,7 @@ def test_the_qp_cache_keeps_the_recently_used_within_its_memory():
 def test_the_damped_iteration_settles_where_the_undamped_one_alternates():
     """On random starts, goals and initial inputs of the 4-cell PWA fixture, where the undamped
     iteration (each QP's inputs rolled out as they are) alternates between two sequences, the
-    damped iteration of solve_sequence settles within the same number of QPs."""
+    iteration of solve_sequence damped by 1/2 settles within the same number of QPs."""
     locate, mpc = _pwa_setup(horizon=25)
     rng = np.random.default_rng(0)
     alternating = 0
@@ -544,6 +545,22 @@ def test_the_damped_iteration_settles_where_the_undamped_one_alternates():
             before, modes = [m.key for m in modes], new
         if cycles:
             alternating += 1
-            sol = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False, max_iter=8)
+            sol = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False, max_iter=8,
+                                     damping=0.5)
             assert sol.ok and sol.mode_iterations < 8
+            undamped = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False,
+                                          max_iter=8)
+            assert undamped.mode_iterations == 8        # it does not settle
+    with pytest.raises(ValueError, match="damping"):
+        mpc.solve_sequence(x, locate, x_ref=goal, damping=0.0)
+    from agents.abstraction.control.controller import HybridController
+    with pytest.raises(ValueError, match="iteration_damping"):
+        HybridController(mpc, iteration_damping=1.5)
+    ctrl = HybridController(mpc, iteration_damping=0.5)     # what the controller passes on
+    ctrl.set_transition(locate=locate, x_ref=goal)
+    seen = []
+    solve = mpc.solve_sequence
+    mpc.solve_sequence = lambda *a, **k: seen.append(k["damping"]) or solve(*a, **k)
+    ctrl.step(np.array([-1.5, 0.0]))
+    assert seen == [0.5]
     assert alternating >= 3

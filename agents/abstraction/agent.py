@@ -483,7 +483,8 @@ class AbstractionAgent:
         x_ref, u_ref = self._reference(x0)
         self.route.restart()
         ctrl = HybridController(self.mpc, reinit=self.config.control.reinit,
-                                mode_iterations=self.config.control.mode_iterations)
+                                mode_iterations=self.config.control.mode_iterations,
+                                iteration_damping=self.config.control.iteration_damping)
         ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
                             u_ref=u_ref)
         info = ctrl.step(x0)[1]
@@ -634,7 +635,7 @@ class AbstractionAgent:
             self.mpc, reinit=ctl.reinit, best_effort=best_effort,
             predict=lambda x, u: self.network.forward(np.concatenate([x, u])),
             sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"),
-            mode_iterations=ctl.mode_iterations,
+            mode_iterations=ctl.mode_iterations, iteration_damping=ctl.iteration_damping,
             obstacles=[o.as_polytope() for o in task.obstacles])
         self._tracker = self._build_tracker(gain) if ctl.tracking == "trajectory" else None
         self.heuristic = None

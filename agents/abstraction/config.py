@@ -123,6 +123,8 @@ class ControlConfig:
                                         # (control/tube_mpc.py, solve_sequence; 3 is faster, but
                                         # the vehicle then reached in 38 of 40 episodes, not 39:
                                         # docs/experiments.md)
+    iteration_damping: float = 1.0      # the mode-sequence iteration's step toward each QP's
+                                        # inputs from its second QP on (1: undamped; in (0, 1])
     warm_up: bool = True                # after learning, run the controller on the model from
                                         # the initial set: cells, gains and margins offline
                                         # (AbstractionAgent.warm_up)
@@ -244,8 +246,11 @@ _PAPER_TRAINING = dict(train_preset="paper")
 # MPC's: the cheap-input gain (|K| ~ 4) swings the input so far across the neurons that the
 # deviation bound triples the tube every step; 15 steps: 10 left a start standing still in its
 # cell (a fixed point of the mode iteration), 20 outgrew the tube on a third of the steps.
+# Its mode-sequence iteration damped by 1/2: undamped, the sequences alternated without settling
+# on some seeds and the plans were shortened (20 seeds: 96.6 % of the steps certified undamped,
+# 99.2 % damped; damped, the pendulum lost one episode of 240, so the others stay undamped).
 _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=15, reinit="always", tighten="tube",
-                        gain_r=(0.25, 0.25))
+                        gain_r=(0.25, 0.25), iteration_damping=0.5)
 # Plans over the input slice with the geodesic heuristic (README, "Planning on obstacle fields"):
 # over all joint cells A* exhausts its budget at 16 boxes, and a re-plan during an episode costs a
 # whole search. The paper's BCO (Alg. 1) and guided BCO plan beside A* for the table (compare).

@@ -98,7 +98,8 @@ class HybridController:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
-    (``TubeMPC.solve_sequence(max_iter=...)``). obstacles: state polytopes (H, h), H y <= h, that
+    (``TubeMPC.solve_sequence(max_iter=...)``); iteration_damping: its damping
+    (``solve_sequence(damping=...)``, 1: undamped). obstacles: state polytopes (H, h), H y <= h, that
     the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
     inside the domain.
     """
@@ -106,10 +107,14 @@ class HybridController:
     def __init__(self, mpc: TubeMPC, gain=None, u_low=None, u_high=None, *, reinit="tube_exit",
                  max_generators: int | None = None, tube_tol: float = 1e-9,
                  best_effort: TubeMPC | list | None = None, predict: Callable | None = None,
-                 sound_plan: bool | None = None, mode_iterations: int = 5, obstacles=()):
+                 sound_plan: bool | None = None, mode_iterations: int = 5,
+                 iteration_damping: float = 1.0, obstacles=()):
         if int(mode_iterations) != mode_iterations or mode_iterations < 1:
             raise ValueError(f"mode_iterations must be a positive integer, got {mode_iterations!r}")
+        if not 0.0 < iteration_damping <= 1.0:
+            raise ValueError(f"iteration_damping must lie in (0, 1], got {iteration_damping!r}")
         self.mode_iterations = int(mode_iterations)
+        self.iteration_damping = float(iteration_damping)
         self.obstacles = [(np.atleast_2d(np.asarray(H, float)), np.asarray(h, float).ravel())
                           for H, h in obstacles]
         for H, h in self.obstacles:
@@ -222,7 +227,8 @@ class HybridController:
                 if self.plan is not None and self.plan.modes else None
             sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
                                           g["x_ref"], g["u_ref"], self.E, u_init=u_init,
-                                          current_mode=cur, max_iter=self.mode_iterations)
+                                          current_mode=cur, max_iter=self.mode_iterations,
+                                          damping=self.iteration_damping)
         return sol
 
     def _shift_preferred(self, x, new: MPCSolution) -> bool:

@@ -72,10 +72,9 @@ sequence through the piecewise model with the caller's ``locate(z)``; disallowed
 are replaced by the previous step's mode; solve the QP with those maps (domain and input box only,
 terminal soft), repeat until the modes agree (where the tube empties the tightened input box
 before step N, so that no QP over N steps exists, the iteration runs over the steps before that,
-its last input held beyond); from the second QP on the inputs are damped before the rollout,
-u <- u + ITERATION_DAMPING (u_QP - u) (the undamped iteration alternated between sequences without
-settling: on the vehicle, 20 seeds, 96.6 % of the steps certified undamped, 99.2 % damped by 1/2;
-docs/experiments.md); then solve once with every step constrained to its mode's tightened
+its last input held beyond; with ``damping`` d < 1 the inputs are damped from the second QP on,
+u <- u + d (u_QP - u) before the rollout: the undamped iteration can alternate between sequences
+without settling); then solve once with every step constrained to its mode's tightened
 polytope, and the last predicted state in a mode too (the caller's terminal set,
 else some u with (x_bar_N, u) in the mode of the last step), so no predicted state is left
 unconstrained. When the iterated modes admit no feasible QP, the modes of the initial inputs and
@@ -109,9 +108,6 @@ from .qp import check_solver
 from .status import SOLVED, Status
 from .tube import (Terminal, affine_map, joint_polytope, mode_key, mrpi_outer, reduce_zonotope,  # noqa: F401
                    terminal_box, terminal_from_mode)
-
-#: the step toward each QP's inputs in the mode-sequence iteration from its second QP on
-ITERATION_DAMPING = 0.5
 
 __all__ = ["joint_polytope", "affine_map", "mode_key", "Terminal", "terminal_from_mode",
            "terminal_box", "mrpi_outer", "reduce_zonotope", "MPCSolution", "TubeMPC"]
@@ -743,11 +739,15 @@ class TubeMPC:
     def solve_sequence(self, x0, locate: Callable, allowed: Callable | None = None,
                        terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
                        u_init=None, max_iter: int = 5, horizon: int | None = None,
-                       current_mode=None, shortcut: bool = True) -> MPCSolution:
+                       current_mode=None, shortcut: bool = True,
+                       damping: float = 1.0) -> MPCSolution:
         """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
         previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
         gives no allowed mode.  ``shortcut=False``: never take the shortcut (same result, more
-        QPs; for checks)."""
+        QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward each QP's inputs
+        from its second QP on (1: undamped)."""
+        if not 0.0 < damping <= 1.0:
+            raise ValueError(f"damping must lie in (0, 1], got {damping!r}")
         t_start = time.perf_counter()
         N = self.N if horizon is None else int(horizon)
         x0 = _vec(x0, self.n, "x0")
@@ -804,8 +804,8 @@ class TubeMPC:
                 continue
             U_it = s.u_bar if k_it == N else \
                 np.vstack([s.u_bar, np.tile(s.u_bar[-1], (N - k_it, 1))])   # last input held
-            if it >= 2:     # damped from the second QP on (module docstring)
-                U_it = U_prev + ITERATION_DAMPING * (U_it - U_prev)
+            if it >= 2 and damping != 1.0:     # damped from the second QP on (module docstring)
+                U_it = U_prev + damping * (U_it - U_prev)
             U_prev = U_it
             new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
             same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
