@@ -30,11 +30,10 @@ def test_round_trip_is_nested_and_exact():
 
 def test_old_flat_file_loads_into_the_sections():
     cfg = AgentConfig.from_dict(OLD_FLAT_VEHICLE)
-    # the preset of then, with the vehicle's control (the sound tube, the damped mode-sequence
-    # iteration), planning (the input slice with the geodesic heuristic, the BCO plans beside A*)
-    # and error bound (refined on the closed loop) changed since
+    # the preset of then, with the vehicle's control (the sound tube), planning (the input slice
+    # with the geodesic heuristic, the BCO plans beside A*) and error bound (refined on the
+    # closed loop) changed since
     assert cfg == preset("vehicle", "default", horizon=20, tighten="safety", gain_r=(),
-                         iteration_damping=1.0,
                          slice="joint", heuristic="box", compare=False,
                          error_bound={"closed_loop_rounds": 0})
     assert cfg.data.source == "uniform" and cfg.error_bound.kind == "heldout_max"

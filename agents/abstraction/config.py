@@ -246,11 +246,12 @@ _PAPER_TRAINING = dict(train_preset="paper")
 # MPC's: the cheap-input gain (|K| ~ 4) swings the input so far across the neurons that the
 # deviation bound triples the tube every step; 15 steps: 10 left a start standing still in its
 # cell (a fixed point of the mode iteration), 20 outgrew the tube on a third of the steps.
-# Its mode-sequence iteration damped by 1/2: undamped, the sequences alternated without settling
-# on some seeds and the plans were shortened (20 seeds: 96.6 % of the steps certified undamped,
-# 99.2 % damped; damped, the pendulum lost one episode of 240, so the others stay undamped).
+# Its mode-sequence iteration undamped (control.iteration_damping = 1): damped by 1/2 it certified
+# 99.2 % of the steps over 20 seeds (96.6 % undamped), but the 16-box layout's seed 4 then crawled
+# 174 steps on shortened plans (42 % certified; undamped 100 %): the crawl moves between seeds
+# rather than going away (docs/experiments.md).
 _VEHICLE_CONTROL = dict(q_weights=(1.0, 1.0, 0.01), horizon=15, reinit="always", tighten="tube",
-                        gain_r=(0.25, 0.25), iteration_damping=0.5)
+                        gain_r=(0.25, 0.25))
 # Plans over the input slice with the geodesic heuristic (README, "Planning on obstacle fields"):
 # over all joint cells A* exhausts its budget at 16 boxes, and a re-plan during an episode costs a
 # whole search. The paper's BCO (Alg. 1) and guided BCO plan beside A* for the table (compare).
