@@ -16,8 +16,10 @@ def unit(spec):
         raise ValueError(f"unit {x} fails on purpose")
     if spec.get("kill_worker") and first_try:
         os.kill(os.getpid(), signal.SIGKILL)      # the worker dies mid-unit, once
-    while spec.get("after") and not Path(spec["after"]).exists():   # another unit's file first
-        time.sleep(0.05)
+    after = spec.get("after") or []
+    for path in [after] if isinstance(after, str) else after:     # other units' files first
+        while not Path(path).exists():
+            time.sleep(0.05)
     if spec.get("signal_client"):                 # the client is this process or its parent
         os.kill(spec["signal_client"], signal.SIGTERM)
         time.sleep(spec.get("sleep", 0))

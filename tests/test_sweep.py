@@ -98,8 +98,11 @@ def test_a_signal_loses_only_the_unit_in_flight(tmp_path):
 @pytest.mark.parametrize("backend", ["local", "dask"])
 def test_a_pool_interrupted_from_a_worker_loses_the_units_in_flight(tmp_path, backend):
     units = toy_units(tmp_path, 3)
-    units[1].spec.update(after=str(units[0].path), signal_client=os.getpid(), sleep=120)
-    units[2].spec["sleep"] = 120                      # started when unit 0 was done: in flight
+    started = tmp_path / "unit2_started"
+    units[2].spec.update(sleep=120, marker=str(started))   # started when unit 0 was done
+    # unit 1 signals once unit 0 is done and unit 2 has started: both 1 and 2 are in flight
+    units[1].spec.update(after=[str(units[0].path), str(started)], signal_client=os.getpid(),
+                         sleep=120)
     t0 = time.perf_counter()
     rep = sweep.run_units(units, TOY, backend=backend, jobs=2, code_include=TOY_CODE, progress=False)
     assert rep.interrupted == signal.SIGTERM and rep.lost == ["toy/1", "toy/2"] and rep.done == ["toy/0"]
