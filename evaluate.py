@@ -580,7 +580,14 @@ def _comparison_data(seeds_out):
     ok = [s for s in seeds_out if "failed" not in s]
     return {"episodes": [e for s in seeds_out for e in s.get("episodes", [])],
             "offline_s": float(np.mean([s["report"]["timing"]["offline_s"] for s in ok])) if ok else float("nan"),
-            "samples": int(ok[0]["report"]["samples"]) if ok else 0}
+            "samples": int(_env_samples(ok[0]["report"])) if ok else 0}
+
+
+def _env_samples(report) -> int:
+    """The system's transitions an agent used offline: its training data and the closed-loop
+    episodes of the error-bound refinement (``report["env_samples"]``; reports from before that
+    count held the training data only)."""
+    return report.get("env_samples", report["samples"])
 
 
 def _baseline_budget(benchmark, algo, budget, seed, env_kwargs):

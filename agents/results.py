@@ -109,6 +109,8 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
         "failures": failures,
         **rates,
         "samples": ok[0]["report"]["samples"] if ok else None,
+        # the training data and, with the closed-loop refinement, the episodes it measured on
+        "env_samples": ok[0]["report"].get("env_samples") if ok else None,
         "epsilon": {"per_state_dim": np.mean([s["report"]["epsilon"] for s in ok], 0).tolist() if ok else None,
                     "bound": ok[0]["report"]["epsilon_bound"] if ok else None},
         "model_error_heldout": {"max": np.max([s["report"]["error_heldout"]["max"] for s in ok], 0).tolist()
@@ -227,7 +229,9 @@ def _rates_rows(res):
                          "; ".join(f"{_fmt(c) if c is not None else 'no path'} ({st})"
                                    for c, st in zip(plan[f"{name}_cost"], plan[f"{name}_status"]))])
     rows += [["cells built (mean)", res["cells"]["built"]], ["cells on plan (mean)", res["cells"]["on_plan"]],
-             ["samples", res["samples"]], ["epsilon", res["epsilon"]["per_state_dim"]]]
+             ["training samples", res["samples"]],
+             ["env samples (training + closed-loop refinement)", res.get("env_samples")],
+             ["epsilon", res["epsilon"]["per_state_dim"]]]
     return rows
 
 

@@ -254,10 +254,15 @@ def test_closed_loop_refinement_adds_the_visited_transitions_and_relearns():
     env = gymnasium.make("na_envs/InvertedPendulum-v0", max_episode_steps=40)
     agent = AbstractionAgent(env, preset("pendulum", "quick", samples=400)).learn(seed=1)
     before = agent.samples
+    assert agent.report["env_samples"] == before == 400
     history = agent.refine_error_bound(rounds=1, episodes=2, level=1.01)   # unreachable: refits
     assert [h["round"] for h in history] == [0, 1]
     assert history[0]["samples"] == before and history[0]["transitions"] > 0
     assert agent.samples == before + history[0]["transitions"]
+    # every measured transition counts as a sample of the system, the last round's too (it is
+    # measured only, not refit on)
+    assert agent.report["env_samples"] == before + sum(h["transitions"] for h in history) \
+        > agent.samples
     assert history[1]["epsilon"] == agent.epsilon.tolist() != history[0]["epsilon"]
     assert "closed-loop" in agent.report["error_bound"]["data"]
     assert agent.report["closed_loop_refinement"] == history

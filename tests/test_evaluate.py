@@ -89,6 +89,15 @@ def _seed_out(seed, status, reason, success):
             "cells_built": 4, "plan_cells": 3, "gains": {}}
 
 
+def test_the_comparison_counts_the_closed_loop_refinement_as_env_samples():
+    """The RL comparison's "env samples" of the abstraction agent: its training data and the
+    refinement's closed-loop episodes (report["env_samples"]), not the training data alone."""
+    out = _seed_out(0, "reached", None, True)
+    assert evaluate._comparison_data([out])["samples"] == 10           # no refinement recorded
+    out["report"]["env_samples"] = 25
+    assert evaluate._comparison_data([out])["samples"] == 25
+
+
 def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reasons():
     seeds = [_seed_out(0, "reached", "ok", True),
              _seed_out(1, "unreachable", "every reachable cell explored", False),

@@ -181,6 +181,7 @@ class AbstractionAgent:
         self.plan = self.bco = self.guided = None
         self.restarts = 0               # per episode: new trajectories (trajectory.restart)
         self._refining = False          # inside refine_error_bound's re-learning (no warm-up)
+        self._env_samples = 0           # the system's transitions used offline (report["env_samples"])
 
     # ------------------------------------------------------------------ offline
     def learn(self, seed: int = 0, progress: bool = False, data=None,
@@ -194,6 +195,8 @@ class AbstractionAgent:
         target tracking or a long nominal with its horizon found (the config is replaced by the
         choice).  With ``error_bound.closed_loop_rounds`` > 0 and no ``data``, eps is then refined
         on the closed loop (:meth:`refine_error_bound`)."""
+        if not self._refining:
+            self._env_samples = 0
         auto = self.config.control.tracking == "auto"
         if auto:
             self.config = self.config.replace(tracking="target")
@@ -219,6 +222,7 @@ class AbstractionAgent:
                                     self.config.error_bound.closed_loop_episodes, progress=progress)
         if record is not None:
             self.report["identification"] = record
+        self.report["env_samples"] = self._env_samples
         if not (refined or self._refining):
             self.warm_up()
         return self
@@ -305,6 +309,8 @@ class AbstractionAgent:
         else:
             X, U, Xn, source = as_transitions(data, task.n_state, task.n_action)
             source = data_source or source
+        if not self._refining:          # (a refit's data holds what was counted already)
+            self._env_samples += int(len(X))
         self._data = (X, U, Xn, source)
         timing["data_s"] = time.perf_counter() - t
         n_val = max(1, int(round(cfg.data.validation_fraction * len(X))))
@@ -399,6 +405,7 @@ class AbstractionAgent:
         finally:
             self._refining = False
         self.report["closed_loop_refinement"] = history
+        self.report["env_samples"] = self._env_samples
         self.warm_up()
         return history
 
@@ -414,6 +421,7 @@ class AbstractionAgent:
             Xc = np.vstack([rec.states[:-1] for rec in recs])
             Uc = np.vstack([rec.actions for rec in recs])
             Xnc = np.vstack([rec.states[1:] for rec in recs])
+            self._env_samples += int(len(Xc))      # measured, whether or not they are refit on
             n_heldout = self.report["error_bound"]["n_heldout"]
             target = n_heldout / (n_heldout + 1) if level is None else level
             cov, _ = epsilon_coverage(self.network, self.epsilon, Xc, Uc, Xnc)
