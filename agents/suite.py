@@ -79,6 +79,9 @@ BENCHMARKS = {
     "cartpole_swingup": Benchmark(
         "cartpole_swingup", "na_envs/CartpoleSwingup-v0", {}, "reach_and_hold", {},
         "dm_control cartpole swingup: swing the hanging pole up, then balance it"),
+    "mountain_car": Benchmark(
+        "mountain_car", "na_envs/MountainCar-v0", {}, "reach", {},
+        "Gymnasium MountainCarContinuous-v0: rock the car up the right hill (energy to pump)"),
 }
 
 #: evaluate.py's "all": the paper's benchmarks (the others are opt-in by name)

@@ -2,7 +2,8 @@
 configuration (``agents.abstraction.auto``) and no tuning: each env through ``na_envs.wrap`` with
 its task, uniform reset-to-state samples, ``--seeds`` agents x ``--episodes`` episodes from
 ``agents.evaluation.initial_states`` (the task's initial state, then uniform in its initial box),
-success = reach the target and hold it to the last step.
+success = reach the target and hold it to the last step (mountain-car: reach it, where the env
+ends the episode).
 
 The envs and their tasks are ``na_envs.foreign``'s (registered ids); ``evaluate.py --benchmark
 wrapped_pendulum,... --preset auto`` runs the same agents with the full tables.
@@ -28,7 +29,11 @@ from agents.results import _step_rates
 ENVS = {"pendulum-v1": "na_envs/WrappedPendulum-v0",
         "inverted-pendulum-v5": "na_envs/WrappedInvertedPendulum-v0",
         "reacher-v5": "na_envs/Reacher-v0", "point-mass": "na_envs/PointMass-v0",
-        "cartpole-balance": "na_envs/CartpoleBalance-v0", "cartpole-swingup": "na_envs/CartpoleSwingup-v0"}
+        "cartpole-balance": "na_envs/CartpoleBalance-v0", "cartpole-swingup": "na_envs/CartpoleSwingup-v0",
+        "mountain-car": "na_envs/MountainCar-v0"}
+#: success: reach the target and hold it to the last step, or only reach it where the env ends
+#: the episode at its goal
+SUCCESS = {"mountain-car": "reach"}
 
 
 def run(name: str, seeds: int, episodes: int, overrides: dict) -> dict:
@@ -40,7 +45,7 @@ def run(name: str, seeds: int, episodes: int, overrides: dict) -> dict:
         out["learn_s"].append(time.perf_counter() - t)
         for i, x0 in enumerate(initial_states(env, episodes, seed)):
             r = run_episode(env, agent, seed=1000 * seed + i, initial_state=x0,
-                            success_kind="reach_and_hold")
+                            success_kind=SUCCESS.get(name, "reach_and_hold"))
             out["episodes"] += 1
             out["success"] += bool(r.success)
             out["violations"] += bool(r.violation)

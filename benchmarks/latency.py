@@ -9,6 +9,7 @@ the condensed QPs built per step (``control.condensed.condense``: one per new mo
 mean time of one condensed-QP build, and the warm-up's seconds.
 
 python benchmarks/latency.py [--benchmark vehicle,pendulum,leg] [--seeds 1] [--episodes 2] [--json]
+    [--agent-config '{"error_bound": {"closed_loop_rounds": 1}}']
 
 Timings depend on the (shared) machine: compare runs made one after the other on an idle CPU.
 """
@@ -50,7 +51,7 @@ class _CondenseTimer:
         self._module.condense = self._orig
 
 
-def bench(name: str, seeds: int, episodes: int, preset_name: str) -> dict:
+def bench(name: str, seeds: int, episodes: int, preset_name: str, overrides=None) -> dict:
     import gymnasium
 
     import na_envs  # noqa: F401  (registers the environments)
@@ -64,7 +65,7 @@ def bench(name: str, seeds: int, episodes: int, preset_name: str) -> dict:
     ms, later, warm, steps = [], [], [], 0     # later: the steps after each agent's first episode
     timer = _CondenseTimer()
     for seed in range(seeds):
-        agent = AbstractionAgent(env, preset(name, preset_name)).learn(seed=seed)
+        agent = AbstractionAgent(env, preset(name, preset_name, **(overrides or {}))).learn(seed=seed)
         warm.append(agent.report.get("warm_up", {}).get("seconds", 0.0))
         with timer:
             for k, x0 in enumerate(initial_states(env, episodes, seed)):
@@ -92,9 +93,12 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--preset", default="default")
+    p.add_argument("--agent-config", type=json.loads, default={},
+                   help="overrides of the preset (a JSON object, AgentConfig.replace's names)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    rows = [bench(name, args.seeds, args.episodes, args.preset) for name in args.benchmark.split(",")]
+    rows = [bench(name, args.seeds, args.episodes, args.preset, args.agent_config)
+            for name in args.benchmark.split(",")]
     if args.json:
         print(json.dumps(rows, indent=2))
         return

@@ -8,7 +8,8 @@
     na_envs/Parking-v0           highway-env parking (kinematic bicycle)  see na_envs.parking
     na_envs/Swingup-v0           dm_control pendulum swing-up (MuJoCo)    see na_envs.swingup
     na_envs/WrappedPendulum-v0, na_envs/WrappedInvertedPendulum-v0, na_envs/Reacher-v0,
-    na_envs/PointMass-v0, na_envs/CartpoleBalance-v0, na_envs/CartpoleSwingup-v0
+    na_envs/PointMass-v0, na_envs/CartpoleBalance-v0, na_envs/CartpoleSwingup-v0,
+    na_envs/MountainCar-v0
                                  other simulators' envs through na_envs.wrap, with a task each
                                  (na_envs.foreign: Gymnasium Pendulum-v1, InvertedPendulum-v5,
                                  Reacher-v5, dm_control point_mass easy, cartpole balance and swingup)
@@ -39,6 +40,7 @@ ENV_IDS = {
     "na_envs/PointMass-v0": ("na_envs.foreign:point_mass", 300),
     "na_envs/CartpoleBalance-v0": ("na_envs.foreign:cartpole_balance", 300),
     "na_envs/CartpoleSwingup-v0": ("na_envs.foreign:cartpole_swingup", 1000),
+    "na_envs/MountainCar-v0": ("na_envs.foreign:mountain_car", 999),
 }
 
 for _env_id, (_entry_point, _steps) in ENV_IDS.items():

@@ -1,7 +1,8 @@
 """Environments of other simulators behind the na_envs conventions (:func:`na_envs.wrap`), with a
 task each, registered so that ``evaluate.py --benchmark <name> --preset auto`` runs them (they
 have no tuned preset). The state is the family's default (classic ``unwrapped.state``, MuJoCo and
-dm_control ``[qpos, qvel]``); success is reaching the target and holding it to the last step.
+dm_control ``[qpos, qvel]``); success is reaching the target and holding it to the last step
+(``MountainCar``: reaching it).
 
 * ``na_envs/WrappedPendulum-v0`` -- Gymnasium's ``Pendulum-v1`` (100 steps of 0.05 s): domain
   |angle from upright| <= 1 rad, |rate| <= 4; target |angle| <= 0.1, |rate| <= 0.5; start 0.3 rad
@@ -31,6 +32,16 @@ dm_control ``[qpos, qvel]``); success is reaching the target and holding it to t
   balance's (|x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1); start hanging at rest at
   x = 0, then |x| <= 0.2, angle within 0.1 of pi, at rest. A non-monotone route: the force
   (at most about 1 g on the cart) must pump energy.
+* ``na_envs/MountainCar-v0`` -- Gymnasium's ``MountainCarContinuous-v0`` (999 steps; the env has
+  no time step, so dt = 1 step; state position, velocity): domain position in [-1.1, 0.5],
+  |velocity| <= 0.06, kept inside where the env clips (the left wall at -1.2, where the velocity
+  is reset to 0; the right end at 0.6; the speed limit 0.07): a clipped step is a jump the ReLU
+  model would fit only with a large error, and eps is the largest one (with the env's own limits
+  as the domain, eps in position was 0.054 against 0.0012 here); target position in [0.45, 0.5]
+  (the env's goal), any speed in the domain; start at rest at -0.5, then uniform in [-0.6, -0.4]
+  at rest (the env's own reset range). Success: reach the target (the env ends the episode
+  there). A non-monotone route: the force (at most 0.0015 per step against gravity's 0.0025)
+  must rock the car back and forth.
 
 Each factory takes task overrides as keyword arguments (``build_task``'s, e.g. ``target=``).
 gymnasium, MuJoCo and dm_control are imported when the env is made.
@@ -78,6 +89,10 @@ TASKS = {
         initial_state=[0.0, np.pi, 0.0, 0.0],
         initial_box=([-0.2, np.pi - 0.1, 0.0, 0.0], [0.2, np.pi + 0.1, 0.0, 0.0]),
         state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
+    "MountainCar": dict(
+        state_low=[-1.1, -0.06], state_high=[0.5, 0.06], target=([0.45, -0.06], [0.5, 0.06]),
+        dt=1.0, initial_state=[-0.5, 0.0], initial_box=([-0.6, 0.0], [-0.4, 0.0]),
+        state_names=("position", "velocity"), action_names=("force",)),
 }
 
 
@@ -130,5 +145,9 @@ def cartpole_swingup(**task):
     return wrap(_dm_control("cartpole", "swingup"), {**TASKS["CartpoleSwingup"], **task})
 
 
+def mountain_car(**task):
+    return wrap(gym.make("MountainCarContinuous-v0"), {**TASKS["MountainCar"], **task})
+
+
 __all__ = ["TASKS", "REACHER_GOAL", "wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
-           "point_mass", "cartpole_balance", "cartpole_swingup"]
+           "point_mass", "cartpole_balance", "cartpole_swingup", "mountain_car"]

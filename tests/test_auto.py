@@ -94,8 +94,27 @@ def test_auto_holds_a_foreign_pendulum_upright():
     assert sum(r.success for r in records) == 5 and not any(r.violation for r in records)
 
 
+def test_auto_rocks_a_mountain_car_up_its_hill():
+    """Gymnasium's MountainCarContinuous-v0 (na_envs/MountainCar-v0; no preset): the force cannot
+    climb the hill directly, the MPC stays in the valley on the model, so the identification
+    optimises a long nominal; tracked from the default start and from another start of the
+    initial box (whose warm start from the offline inputs is not certified there: a cold start
+    is optimised too), the car rocks: it backs up the left slope on its way to the goal."""
+    env = gymnasium.make("na_envs/MountainCar-v0")
+    agent = AbstractionAgent(env, auto_config(env.unwrapped.task)).learn(seed=5)
+    rec = agent.report["identification"]
+    assert not rec["target_tracking_on_model"]["reached"]
+    assert agent.config.control.tracking == "trajectory" and agent.trajectory.status == "optimal"
+    for i, x0 in enumerate(initial_states(env, 2, seed=5)):
+        r = run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach")
+        assert r.success and not r.violation
+        assert r.states[:, 0].min() < x0[0] - 0.1          # it backs up the left slope too
+    env.close()
+
+
 @pytest.mark.parametrize("name", ["wrapped_pendulum", "wrapped_inverted_pendulum", "reacher",
-                                  "point_mass", "cartpole_balance", "cartpole_swingup"])
+                                  "point_mass", "cartpole_balance", "cartpole_swingup",
+                                  "mountain_car"])
 def test_foreign_envs_are_benchmarks_with_their_tasks(name):
     from agents.suite import get_benchmark
     from na_envs.foreign import TASKS
@@ -107,7 +126,7 @@ def test_foreign_envs_are_benchmarks_with_their_tasks(name):
     np.testing.assert_array_equal(task.state_high, TASKS[key]["state_high"])
     x, _ = env.reset(seed=0, options={"state": task.initial_state})
     np.testing.assert_allclose(x, task.initial_state, atol=1e-9)
-    assert env.spec.id == bench.env_id and env.spec.max_episode_steps in (100, 300, 1000)
+    assert env.spec.id == bench.env_id and env.spec.max_episode_steps in (100, 300, 999, 1000)
     assert preset(name, "auto").data.samples == auto_choices(task)["samples"]["value"]
     env.close()
 

@@ -70,6 +70,15 @@ def test_error_bounds():
     with pytest.raises(ValueError, match="unknown bound"):
         eb["nope"]
     assert "lipschitz" not in heldout_errors(net, Xt, Ut, Xnt).bounds
+    # where eps comes from: a transition the system clipped (a jump in the heading) is the
+    # largest error of that dimension, and max_at names its (x, u)
+    Xj = Xnt.copy()
+    Xj[17, 2] += 5.0
+    he = heldout_errors(net, Xt, Ut, Xj)
+    assert np.allclose(he.details["max_at"][2], np.r_[Xt[17], Ut[17]])
+    Z = np.hstack([Xt, Ut])
+    worst = np.abs(Xnt - net.forward(Z)).argmax(axis=0)
+    assert np.allclose(he.details["max_at"][:2], Z[worst[:2]])
     # net Lipschitz of a linear map is the row norm; covering radius of the corners of a square
     pats = net.pattern(np.hstack([X, U]))[:5]
     A, B, _ = net.affine(pats[0])

@@ -244,3 +244,35 @@ def test_a_warm_started_start_samples_only_where_the_warm_start_is_not_certified
     assert warm.status == "optimal" and warm.info["starts"] == 1
     cold = tracker.start(np.array([0.02, 0.0]))
     assert cold.info["starts"] == 1 + sampling["keep"]
+
+
+def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
+    """``reoptimise`` from another state: where the warm start's trajectory is not certified, a
+    cold start (u_ref held, as the offline trajectory started, and any sampled starts) is
+    optimised too, and the better of the two by (solved, certified, rollout cost) is kept; a
+    certified warm start is kept without one (even with no sampled starts configured)."""
+    from agents.abstraction.control.status import Status
+    from agents.abstraction.control.tube_mpc import MPCSolution
+
+    def sol(status, cost):
+        return MPCSolution(Status(status), None, None, [], 5, info={"rollout_cost": cost})
+
+    class Scripted(TrajectoryTracker):
+        def __init__(self, warm, cold):
+            super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0])
+            self.results, self.calls = {"warm": warm, "cold": cold}, []
+
+        def optimise(self, x0, u_init=None, horizon=None, sample=True):
+            kind = "cold" if u_init is None else "warm"
+            self.calls.append((kind, sample))
+            return self.results[kind]
+
+    U = np.zeros((5, 1))
+    for warm, cold, kept, calls in [
+            (sol("optimal", 9.0), sol("optimal", 1.0), "warm", [("warm", False)]),
+            (sol("infeasible", np.inf), sol("uncertified", 3.0), "cold", [("warm", False), ("cold", True)]),
+            (sol("uncertified", 2.0), sol("optimal", 5.0), "cold", [("warm", False), ("cold", True)]),
+            (sol("uncertified", 2.0), sol("uncertified", 5.0), "warm", [("warm", False), ("cold", True)])]:
+        tracker = Scripted(warm, cold)
+        assert tracker.reoptimise(np.zeros(2), U) is tracker.results[kept]
+        assert tracker.calls == calls

@@ -328,7 +328,9 @@ class AbstractionAgent:
         heldout = heldout_errors(self.network, X[val], U[val], Xn[val], quantiles=(0.99,))
         err_max = heldout["heldout_max"]
         stats = {"max": err_max.tolist(), "q99": heldout["heldout_q99"].tolist(),
-                 "mean": heldout["heldout_mean"].tolist()}
+                 "mean": heldout["heldout_mean"].tolist(),
+                 # per state dim, the (x, u) of its largest held-out error: where eps comes from
+                 "max_at": heldout.details["max_at"].tolist()}
         disturbance = np.zeros(task.n_state)
         if getattr(task, "disturbance_bound", None) is not None:
             disturbance = np.asarray(task.disturbance_bound, float)

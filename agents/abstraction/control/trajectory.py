@@ -188,13 +188,16 @@ def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     for U in inits:
         s = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal, u_init=U,
                                 horizon=horizon, max_iter=max_iter)
-        rank = (not s.ok, s.status != Status.OPTIMAL, s.info.get("rollout_cost", np.inf))
-        if best is None or rank < best[0]:
-            best = (rank, s)
-    s = best[1]
-    s.info["starts"] = len(inits)
-    s.solve_time = time.perf_counter() - t_start
-    return s
+        if best is None or _rank(s) < _rank(best):
+            best = s
+    best.info["starts"] = len(inits)
+    best.solve_time = time.perf_counter() - t_start
+    return best
+
+
+def _rank(s: MPCSolution) -> tuple:
+    """The order of ``optimise_multistart``'s choice: solved, certified, then rollout cost."""
+    return (not s.ok, s.status != Status.OPTIMAL, s.info.get("rollout_cost", np.inf))
 
 
 class TrajectoryTracker:
@@ -238,10 +241,15 @@ class TrajectoryTracker:
 
     def reoptimise(self, x0, u_init, horizon=None) -> MPCSolution:
         """The trajectory from x0 warm-started with ``u_init`` alone, and only where that is not
-        certified (OPTIMAL) from the sampled starts too (``optimise``)."""
+        certified (OPTIMAL) also from a cold start -- u_ref held, as the offline trajectory
+        started, and the sampled starts (``optimise``) -- the best of them by ``_rank``: a warm
+        start from another state can lead the local optimisation astray (a mountain car started
+        0.06 further up its valley, where the offline inputs rock it at the wrong times)."""
         new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
-        if new.status != Status.OPTIMAL and self.sampling.get("samples"):
-            new = self.optimise(x0, u_init=u_init, horizon=horizon)
+        if new.status != Status.OPTIMAL:
+            cold = self.optimise(x0, u_init=None, horizon=horizon)
+            if _rank(cold) < _rank(new):
+                new = cold
         return new
 
     def start(self, x0, u_init=None, solution: MPCSolution | None = None) -> MPCSolution:

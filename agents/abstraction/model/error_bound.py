@@ -54,11 +54,15 @@ def _check(network, X, U, X_next):
 
 
 def heldout_errors(network: ReLUNetwork, X, U, X_next, quantiles=(0.5, 0.9, 0.99)) -> ErrorBound:
-    """Max, mean and quantiles of |x_next - NN(x, u)| per state dim on held-out transitions."""
+    """Max, mean and quantiles of |x_next - NN(x, u)| per state dim on held-out transitions;
+    ``details["max_at"]``: per state dim, the held-out (x, u) of its largest error (where the
+    model is worst: e.g. a step the system clips, which a continuous model cannot follow)."""
     X, U, X_next = _check(network, X, U, X_next)
-    err = np.abs(X_next - network.forward(np.hstack([X, U])))
+    Z = np.hstack([X, U])
+    err = np.abs(X_next - network.forward(Z))
     out = ErrorBound()
     out.bounds["heldout_max"] = err.max(axis=0)
+    out.details["max_at"] = Z[err.argmax(axis=0)]
     out.bounds["heldout_mean"] = err.mean(axis=0)
     for q in quantiles:
         out.bounds[f"heldout_q{round(100 * q):02d}"] = np.quantile(err, q, axis=0)
