@@ -12,7 +12,8 @@
     na_envs/MountainCar-v0
                                  other simulators' envs through na_envs.wrap, with a task each
                                  (na_envs.foreign: Gymnasium Pendulum-v1, InvertedPendulum-v5,
-                                 Reacher-v5, dm_control point_mass easy, cartpole balance and swingup)
+                                 Reacher-v5, dm_control point_mass easy, cartpole balance and swingup,
+                                 MountainCarContinuous-v0)
 
 so both ``gymnasium.make("na_envs/Vehicle-v0")`` (after ``import na_envs``) and
 ``gymnasium.make("na_envs:na_envs/Vehicle-v0")`` work; kwargs (and ``max_episode_steps``) go
