@@ -92,7 +92,9 @@ def test_auto_tracking_goes_back_to_the_target_where_no_long_nominal_is_optimise
     """A coarse swing-up model (300 epochs): every long nominal is infeasible, so the agent
     tracks the target again instead of keeping a failed trajectory."""
     env = gymnasium.make("na_envs/Swingup-v0", max_episode_steps=400)
-    agent = AbstractionAgent(env, _quick(preset("swingup", "auto"))).learn(seed=0)
+    with pytest.warns(RuntimeWarning, match="no route to the target: on the model, the target-"
+                                            r"tracking MPC did not reach it in 400 steps"):
+        agent = AbstractionAgent(env, _quick(preset("swingup", "auto"))).learn(seed=0)
     rec = agent.report["identification"]
     assert not rec["target_tracking_on_model"]["reached"]
     assert rec["trajectory_horizons"] and all(

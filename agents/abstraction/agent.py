@@ -287,6 +287,13 @@ class AbstractionAgent:
             self._build_controller()
             self.trajectory = None
             record["tracking"] = "target (no long nominal found)"
+            left = steps < budget
+            warnings.warn(
+                f"{self.task.name}: no route to the target: on the model, the target-tracking MPC "
+                + (f"left the domain at step {steps}" if left else f"did not reach it in {budget} steps")
+                + f", and no long nominal of {[t['horizon'] for t in tried]} steps was optimised; "
+                "the agent tracks the target anyway, and the episodes will probably fail",
+                RuntimeWarning, stacklevel=3)
         else:
             if N != self.config.trajectory.horizon:
                 self.config = self.config.replace(trajectory={"horizon": N})
