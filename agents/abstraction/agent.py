@@ -76,6 +76,7 @@ from .data import as_transitions, coverage
 from .control.controller import HybridController
 from .control.diagnosis import Diagnosis, diagnose
 from .planning.costs import BoxDistanceHeuristic, CachedCost, GeometricCost, TransitionQPCost
+from .cells.batch import BatchModel
 from .cells.labels import label_cells
 from .control.minimax import robust_gain
 from .control.safety import SafetyPolicy
@@ -726,7 +727,9 @@ class AbstractionAgent:
                       tighten_rows=self.safety.tighten_rows,
                       tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
                       tube=tr.tube, solver=cfg.control.qp_solver, deviation=self._deviation())
-        sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed) \
+        # the sampled starts are scored all at once, without building their cells (cells.batch)
+        sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed,
+                        batch=BatchModel.for_complex(self.complex, self.labels)) \
             if tr.samples else None
         return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,

@@ -57,7 +57,7 @@ from .status import Status
 from .tube import Terminal, mode_key
 from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["rollout_cost", "optimise_trajectory", "sampled_starts", "optimise_multistart",
+__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "sampled_starts", "optimise_multistart",
            "TrajectoryTracker"]
 
 
@@ -155,23 +155,62 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     return final
 
 
+def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref) -> np.ndarray:
+    """``rollout_cost``'s J (no terminal set) of every input sequence in Us (S x N x m) at once,
+    through ``batch`` (a ``cells.batch.BatchModel``: the patterns, maps and barrier flags of the
+    cells without building them); the same rules as ``rollout_modes``: a step in a barrier cell
+    keeps the previous step's mode (with ``guards``, for the rest of the horizon), is penalised,
+    and at step 0 makes J infinite.  Equal to ``rollout_cost`` up to rounding."""
+    Us = np.asarray(Us, float)
+    S, N, _ = Us.shape
+    X = np.tile(np.asarray(x0, float), (S, 1))
+    J, penalty = np.zeros(S), np.zeros(S)
+    held = np.zeros(S, dtype=bool)
+    dead, prev = None, None
+    for i in range(N):
+        U = Us[:, i]
+        Z = np.hstack([X, U])
+        bits = batch.patterns(Z)
+        swap = held | batch.barrier(bits)
+        if i == 0:
+            dead = swap.copy()                  # no allowed mode at x0
+        else:
+            bits[swap] = prev[swap]
+            if mpc.guards is not None:
+                held = swap
+        X = batch.next_state(Z, bits)
+        prev = bits
+        D, DU = X - x_ref, U - u_ref
+        W = mpc.P if i == N - 1 else mpc.Q
+        J += np.einsum("si,ij,sj->s", D, W, D) + np.einsum("si,ij,sj->s", DU, mpc.R, DU)
+        penalty += swap + np.maximum(X - mpc.x_high, 0).sum(1) + np.maximum(mpc.x_low - X, 0).sum(1)
+    J = J + mpc.soft_weight * penalty
+    J[dead] = np.inf
+    return J
+
+
 def sampled_starts(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, *, samples: int, pieces: int,
-                   keep: int, rng, horizon: int | None = None) -> list:
+                   keep: int, rng, horizon: int | None = None, batch=None) -> list:
     """The ``keep`` best of ``samples`` random piecewise-constant input sequences (``pieces``
     pieces, random switching steps, each piece uniform in the nominal input box), by rollout
-    cost (module docstring, "Starts")."""
+    cost (module docstring, "Starts"); with ``batch`` (``cells.batch.BatchModel``) all scored at
+    once by ``rollout_costs``, else one by one by ``rollout_cost``."""
     N = mpc.N if horizon is None else int(horizon)
     pieces = max(1, min(int(pieces), N))
     x_ref, u_ref = mpc._refs(x_ref, u_ref)
-    scored = []
+    Us = []
     for _ in range(int(samples)):
         cuts = np.sort(rng.choice(np.arange(1, N), pieces - 1, replace=False)) if pieces > 1 \
             else np.zeros(0, int)
         values = rng.uniform(mpc.u_low, mpc.u_high, (pieces, mpc.m))
-        U = np.repeat(values, np.diff(np.concatenate([[0], cuts, [N]])), axis=0)
-        scored.append((rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref)[0], U))
-    scored.sort(key=lambda c: c[0])
-    return [U for _, U in scored[:keep]]
+        Us.append(np.repeat(values, np.diff(np.concatenate([[0], cuts, [N]])), axis=0))
+    if not Us:
+        return []
+    if batch is not None:
+        J = rollout_costs(mpc, x0, np.stack(Us), batch, x_ref, u_ref)
+    else:
+        J = np.array([rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref)[0] for U in Us])
+    return [Us[k] for k in np.argsort(J, kind="stable")[:keep]]
 
 
 def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
