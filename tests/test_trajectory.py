@@ -232,6 +232,31 @@ def test_tracked_steps_count_as_certified_only_where_the_tube_holds_along_the_tr
     assert not tracker.last_in_tube and not info.certified
 
 
+def test_a_tracked_step_is_certified_where_the_model_keeps_it_in_the_next_tube_section(swing):
+    """Without a sound tube, a tracked step is certified one step ahead where NN(x, u) + W lies in
+    the tube's next cross-section (``predict``, the model): along the tracked trajectory with
+    |w| <= eps every step is; after a kick inside the tube's current section but toward its edge,
+    the prediction leaves the next one and that step is not certified."""
+    mpc, s = swing
+    rng = np.random.default_rng(0)
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], predict=step)
+    tracker.start(np.zeros(2), solution=s)
+    x, certified = np.zeros(2), []
+    for _ in range(30):
+        u, info = tracker.step(x)
+        certified.append(info.certified)
+        xn = step(x, u)
+        assert info.certified == bool(np.all(np.abs(xn - s.x_bar[len(certified)]) + mpc.eps
+                                             <= s.tube_halfwidth[len(certified)] + 1e-9))
+        x = xn + rng.uniform(-1e-4, 1e-4, 2)
+    assert all(certified)
+    k = len(certified)
+    tracker.min_horizon = 10 ** 6                  # no re-optimisation: the step stays on s
+    edge = s.x_bar[k] + s.tube_halfwidth[k]        # the corner of its section: still in the tube
+    u, info = tracker.step(edge)
+    assert tracker.last_in_tube and not info.certified
+
+
 def test_a_warm_started_start_samples_only_where_the_warm_start_is_not_certified(swing):
     """``start`` from a state near the solution's start, warm-started with its inputs, optimises
     from them alone when that is certified (no sampled start is optimised); without a warm start

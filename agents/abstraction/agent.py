@@ -651,7 +651,7 @@ class AbstractionAgent:
             if ctl.best_effort else None
         self._controller = HybridController(
             self.mpc, reinit=ctl.reinit, best_effort=best_effort,
-            predict=lambda x, u: self.network.forward(np.concatenate([x, u])),
+            predict=self._predict,
             sound_plan=ctl.tube == "stagewise" and self.safety.tighten in ("all", "tube"),
             mode_iterations=ctl.mode_iterations, iteration_damping=ctl.iteration_damping,
             obstacles=[o.as_polytope() for o in task.obstacles])
@@ -733,7 +733,8 @@ class AbstractionAgent:
             if tr.samples else None
         return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
-                                 sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"))
+                                 sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"),
+                                 predict=self._predict)
 
     def _trajectory_summary(self) -> dict | None:
         s = self.trajectory
@@ -826,6 +827,10 @@ class AbstractionAgent:
         return 0 if self.route is None else self.route.replans
 
     # ------------------------------------------------------------------ online
+    def _predict(self, x, u) -> np.ndarray:
+        """The model's next state x+ = NN(x, u)."""
+        return self.network.forward(np.concatenate([x, u]))
+
     def _allowed(self, cell) -> bool:
         return not self.labels.is_barrier(cell)
 

@@ -24,8 +24,10 @@ or the last action, held: only without a best-effort MPC, or where no cell holds
 
 Certification of a step (``CERTIFIED``, and per step ``StepInfo.certified``): the QP with the
 scheme's tube was solved as posed (OPTIMAL); with the network-deviation tube also a step that goes
-on along such a plan while the state is in its tube (``controller``). What that certifies depends
-on the scheme (README, "What is and is not guaranteed").
+on along such a plan while the state is in its tube (``controller``); along a tracked trajectory
+also a step whose model prediction at the applied input, widened by W, lies in the tube's next
+cross-section (``trajectory.TrajectoryTracker``). What that certifies depends on the scheme
+(README, "What is and is not guaranteed").
 """
 from __future__ import annotations
 

@@ -250,12 +250,19 @@ class TrajectoryTracker:
     ``start``, so an episode is reproducible).  sound_tube: whether the MPC's stage-wise tube
     holds along the trajectory (every neuron facet tightened, or the network-deviation bound in
     W): a step k > 0 of an OPTIMAL trajectory is then certified while x is in its tube
-    (``StepInfo.certified``); otherwise only a step just re-optimised from x (k = 0) is."""
+    (``StepInfo.certified``); otherwise only a step just re-optimised from x (k = 0) is, or one
+    that ``predict`` (the model x+ = NN(x, u)) certifies one step ahead: NN(x, u) + W lies in the
+    tube's next cross-section, |NN(x, u) - x_bar_{k+1}| + eps <= half-width_{k+1}, at the applied
+    (clipped) u.  Under |w| <= eps the next state is then in x_bar_{k+1} + E_{k+1}, inside the
+    domain walls the trajectory's QP tightened by E_{k+1} -- wherever the real pair lies (the
+    network is evaluated at it, not the nominal cell's map), but for that one step only."""
 
     def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
                  terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
-                 tube_tol: float = 1e-9, sampling: dict | None = None, sound_tube: bool = False):
+                 tube_tol: float = 1e-9, sampling: dict | None = None, sound_tube: bool = False,
+                 predict=None):
         self.sound_tube = bool(sound_tube) and mpc.tube == "stagewise"
+        self.predict = predict
         self.mpc, self.locate, self.allowed = mpc, locate, allowed
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
         self.u_low, self.u_high = np.asarray(u_low, float), np.asarray(u_high, float)
@@ -290,6 +297,14 @@ class TrajectoryTracker:
             if _rank(cold) < _rank(new):
                 new = cold
         return new
+
+    def _next_in_tube(self, x, u, s: MPCSolution, k: int) -> bool:
+        """The one-step certificate of a tracked step (class docstring): NN(x, u) + W inside the
+        tube's cross-section at step k + 1."""
+        if self.predict is None:
+            return False
+        gap = np.abs(np.asarray(self.predict(x, u), float) - s.x_bar[k + 1]) + self.mpc.eps
+        return bool(np.all(gap <= s.tube_halfwidth[k + 1] + self.tube_tol))
 
     def start(self, x0, u_init=None, solution: MPCSolution | None = None) -> MPCSolution:
         """Track from step 0 the given ``solution`` (made from x0), else one optimised from x0:
@@ -334,7 +349,8 @@ class TrajectoryTracker:
         md = s.modes[k]
         K = self.mpc.gain(md)
         u_sat, saturated = feedback_input(s.u_bar[k], K, x, s.x_bar[k], self.u_low, self.u_high)
-        certified = s.status == Status.OPTIMAL and (k == 0 or (self.sound_tube and in_tube))
+        certified = s.status == Status.OPTIMAL and (
+            k == 0 or (self.sound_tube and in_tube) or self._next_in_tube(x, u_sat, s, k))
         info = StepInfo(s.status, mode_key(md), s.x_bar[k].copy(), s.u_bar[k].copy(),
                         s.tube_halfwidth[k].copy(), saturated, reoptimised,
                         time.perf_counter() - t0, s.horizon - k, False, 0, None, certified)
