@@ -208,6 +208,21 @@ def test_one_step_tracker_reoptimises_every_step_until_the_last_ones():
     assert after is None and abs(x[0] - np.pi) < 0.15
 
 
+def _certified_steps(tracker, s, steps, rng, check=None):
+    """Track s from its start for ``steps`` steps with |w| <= eps; each step's ``certified``
+    (``check(k, NN(x, u), info)`` after step k - 1)."""
+    tracker.start(np.zeros(2), solution=s)
+    x, certified = np.zeros(2), []
+    for _ in range(steps):
+        u, info = tracker.step(x)
+        certified.append(info.certified)
+        xn = step(x, u)
+        if check is not None:
+            check(len(certified), xn, info)
+        x = xn + rng.uniform(-1e-4, 1e-4, 2)
+    return certified
+
+
 def test_tracked_steps_count_as_certified_only_where_the_tube_holds_along_the_trajectory(swing):
     """A step k > 0 of an OPTIMAL trajectory is certified only with a sound tube (every neuron
     facet tightened, or the deviation bound) and while x is in its tube; a step just optimised
@@ -217,13 +232,7 @@ def test_tracked_steps_count_as_certified_only_where_the_tube_holds_along_the_tr
     rng = np.random.default_rng(0)
     for sound in (False, True):
         tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], sound_tube=sound)
-        tracker.start(np.zeros(2), solution=s)
-        x, certified = np.zeros(2), []
-        for _ in range(10):
-            u, info = tracker.step(x)
-            certified.append(info.certified)
-            x = step(x, u) + rng.uniform(-1e-4, 1e-4, 2)
-        assert certified == [True] + [sound] * 9
+        assert _certified_steps(tracker, s, 10, rng) == [True] + [sound] * 9
     tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], sound_tube=True)
     tracker.start(np.zeros(2), solution=s)
     tracker.step(np.zeros(2))
@@ -240,15 +249,12 @@ def test_a_tracked_step_is_certified_where_the_model_keeps_it_in_the_next_tube_s
     mpc, s = swing
     rng = np.random.default_rng(0)
     tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], predict=step)
-    tracker.start(np.zeros(2), solution=s)
-    x, certified = np.zeros(2), []
-    for _ in range(30):
-        u, info = tracker.step(x)
-        certified.append(info.certified)
-        xn = step(x, u)
-        assert info.certified == bool(np.all(np.abs(xn - s.x_bar[len(certified)]) + mpc.eps
-                                             <= s.tube_halfwidth[len(certified)] + 1e-9))
-        x = xn + rng.uniform(-1e-4, 1e-4, 2)
+
+    def check(k, xn, info):         # the certificate is the check of the next section
+        assert info.certified == bool(np.all(np.abs(xn - s.x_bar[k]) + mpc.eps
+                                             <= s.tube_halfwidth[k] + 1e-9))
+
+    certified = _certified_steps(tracker, s, 30, rng, check)
     assert all(certified)
     k = len(certified)
     tracker.min_horizon = 10 ** 6                  # no re-optimisation: the step stays on s
