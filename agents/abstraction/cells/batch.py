@@ -47,7 +47,6 @@ class BatchModel:
         self._R, self._r0 = complex._R, complex._r0
         self._const = np.flatnonzero(complex._bit_const >= 0)     # faces not cutting D
         self._const_bits = complex._bit_const[self._const] == 1
-        self.n_neurons = complex.n_neurons
         self._spans = [(int(a), int(b)) for a, b in spans]     # obstacle bit ranges
 
     @classmethod

@@ -30,9 +30,10 @@ leaves the domain (status "infeasible": never returned as a trajectory).
 motion from u_ref held leads to the wrong local optimum (a car that must swing wide to turn into
 a parking spot stops in front of it), random piecewise-constant input sequences are rolled out,
 the best few by rollout cost are optimised too, and the best result is kept (certified first,
-then by rollout cost).  With the agent's obstacle ``guards`` (``TubeMPC.guards``) the QPs keep
-the nominal off the obstacles next to its rollout; a rollout through a barrier then keeps the
-last allowed mode, as ``TubeMPC.rollout_modes`` does.
+then by rollout cost); the samples are scored together through the network's affine pieces
+without building their cells (``rollout_costs``, ``cells.batch``).  With the agent's obstacle
+``guards`` (``TubeMPC.guards``) the QPs keep the nominal off the obstacles next to its rollout; a
+rollout through a barrier then keeps the last allowed mode, as ``TubeMPC.rollout_modes`` does.
 
 **Tracking** (``TrajectoryTracker``): the nominal is propagated along the trajectory; when the
 measured state leaves the tube cross-section of its step (the model error exceeded W), the rest
@@ -45,6 +46,9 @@ the receding-horizon controller re-solves.  With fewer than ``min_horizon`` step
 longer re-optimised; when it is used up, ``step`` returns None and the agent's receding-horizon
 controller takes over (catch and hold the target) -- or, with the agent's
 ``trajectory_restart``, a new trajectory is started before that while outside the target.
+A tracked step is certified by the sound tube where there is one, else one step ahead at run time:
+the model's prediction at the applied input, widened by W, inside the tube's next cross-section
+(``TrajectoryTracker``).
 """
 from __future__ import annotations
 
@@ -57,8 +61,8 @@ from .status import Status
 from .tube import Terminal, mode_key
 from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "sampled_starts", "optimise_multistart",
-           "TrajectoryTracker"]
+__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "sampled_starts",
+           "optimise_multistart", "TrajectoryTracker"]
 
 
 def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
