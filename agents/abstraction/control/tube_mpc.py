@@ -82,8 +82,11 @@ of u_ref held are tried.  Where a candidate is infeasible over the full horizon,
 feasible prefix (searched out from the last repair's, then bisected: the prefixes of a feasible
 prefix are feasible, up to the terminal rows' gain; ``_longest_true``) is extended to the full
 horizon with its last cell held (the rollout's later cell changes are what the tightened QP could
-not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible too, the
-prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
+not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible, the
+prefix (or one of half its steps, or of one step) followed by the cells of u_ref held from its
+end (``info["reference_tail"]``: a cell is one of (x, u), so a held cell keeps the prefix's
+motion going, where the reference input may bring the nominal to rest); where those are
+infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
 passes to the next, and with none "infeasible" (the controller then falls back).  ``guards``
 (optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
 iteration's, so its inputs do not run through an obstacle the final cell-constrained QP would
@@ -868,6 +871,19 @@ class TubeMPC:
             final = final_qp(list(cand[:lo]) + [cand[lo - 1]] * (N - lo), N)
             if final.ok:
                 final.info["held_tail"] = N - lo
+                break
+            # else the prefix (or a shorter one), then the cells of u_ref held from where it
+            # ends: a cell is one of (x, u), so the prefix's last cell held keeps the inputs of
+            # its motion, where the reference input may bring the nominal to rest (a car stops)
+            for j in dict.fromkeys((lo, max(lo // 2, 1), 1)):
+                tail, _ = self.rollout_modes(short.x_bar[j], np.tile(u_ref, (N - j, 1)), locate,
+                                             allowed, cand[j - 1])
+                if tail is not None:
+                    final = final_qp(list(cand[:j]) + list(tail), N)
+                    if final.ok:
+                        final.info["reference_tail"] = N - j
+                        break
+            if final.ok:
                 break
             final = short
             if final.status == Status.OPTIMAL:
