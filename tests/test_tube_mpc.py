@@ -479,8 +479,9 @@ def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_
     """A cell is one of (x, u): on x+ = x + 0.1 u, cell "go" has u >= 0.5, cell "rest" u <= 0.5.
     Rolled out with u = 1 the sequence is all "go" and leaves the domain x <= 1; its longest
     feasible prefix, held in "go" for the rest, leaves it too (the held cell keeps the car
-    moving).  The prefix followed by the cells of u_ref = 0 held from its end (rest) is a
-    full-horizon plan solved as posed, every step in its cell; before, the shortened prefix."""
+    moving).  With ``reference_tail``, the prefix followed by the cells of u_ref = 0 held from its
+    end (rest) is a full-horizon plan solved as posed, every step in its cell; without it, the
+    shortened prefix."""
     A, B, c = np.eye(1), 0.1 * np.eye(1), np.zeros(1)
     go = Mode(A, B, c, *box([0, 0.5], [1, 1]), "go")
     rest = Mode(A, B, c, *box([0, -1], [1, 0.5]), "rest")
@@ -492,7 +493,9 @@ def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_
                   u_low=[-1.0], u_high=[1.0], w_bound=[0.01], gain=np.array([[5.0]]))
     x0, U = np.array([0.5]), np.ones((20, 1))
     assert [m.key for m in mpc.rollout_modes(x0, U, locate)[0]] == ["go"] * 20
-    s = mpc.solve_sequence(x0, locate, x_ref=[1.0], u_ref=[0.0], u_init=U, max_iter=0)
+    args = dict(x_ref=[1.0], u_ref=[0.0], u_init=U, max_iter=0)
+    assert mpc.solve_sequence(x0, locate, **args).status == "short_horizon"   # without the tail
+    s = mpc.solve_sequence(x0, locate, reference_tail=True, **args)
     assert s.status == "optimal" and s.horizon == 20
     lo = 20 - s.info["reference_tail"]
     assert 0 < lo < 20 and "held_tail" not in s.info

@@ -101,7 +101,8 @@ class HybridController:
     with the MPC's network-deviation bound; the caller also sets it where every cell row is
     tightened), so that its later steps are certified while x is in their tube.
     mode_iterations: the most QPs of the mode-sequence iteration per step
-    (``TubeMPC.solve_sequence(max_iter=...)``); iteration_damping: its damping
+    (``TubeMPC.solve_sequence(max_iter=...)``; its repair's ``reference_tail`` with
+    ``reinit="always"``); iteration_damping: its damping
     (``solve_sequence(damping=...)``, 1: undamped). obstacles: state polytopes (H, h), H y <= h, that
     the best-effort mode keeps its one-step prediction out of (with ``predict``), as it keeps it
     inside the domain.
@@ -231,7 +232,8 @@ class HybridController:
             sol = self.mpc.solve_sequence(x_bar, g["locate"], g["allowed"], g["terminal"],
                                           g["x_ref"], g["u_ref"], self.E, u_init=u_init,
                                           current_mode=cur, max_iter=self.mode_iterations,
-                                          damping=self.iteration_damping)
+                                          damping=self.iteration_damping,
+                                          reference_tail=self.reinit == "always")
         return sol
 
     def _plan_goes_on(self, x) -> bool:

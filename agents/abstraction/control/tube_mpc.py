@@ -82,11 +82,11 @@ of u_ref held are tried.  Where a candidate is infeasible over the full horizon,
 feasible prefix (searched out from the last repair's, then bisected: the prefixes of a feasible
 prefix are feasible, up to the terminal rows' gain; ``_longest_true``) is extended to the full
 horizon with its last cell held (the rollout's later cell changes are what the tightened QP could
-not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible, the
-prefix (or one of half its steps, or of one step) followed by the cells of u_ref held from its
-end (``info["reference_tail"]``: a cell is one of (x, u), so a held cell keeps the prefix's
-motion going, where the reference input may bring the nominal to rest); where those are
-infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
+not meet in time; ``info["held_tail"]`` counts the held steps); where that is infeasible, with
+``reference_tail``, the prefix (or one of half its steps, or of one step) followed by the cells of
+u_ref held from its end (``info["reference_tail"]``: a cell is one of (x, u), so a held cell keeps
+the prefix's motion going, where the reference input may bring the nominal to rest); where those
+are infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
 passes to the next, and with none "infeasible" (the controller then falls back).  ``guards``
 (optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
 iteration's, so its inputs do not run through an obstacle the final cell-constrained QP would
@@ -743,12 +743,16 @@ class TubeMPC:
                        terminal: Terminal | None = None, x_ref=None, u_ref=None, error_set=None,
                        u_init=None, max_iter: int = 5, horizon: int | None = None,
                        current_mode=None, shortcut: bool = True,
-                       damping: float = 1.0) -> MPCSolution:
+                       damping: float = 1.0, reference_tail: bool = False) -> MPCSolution:
         """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
         previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
         gives no allowed mode.  ``shortcut=False``: never take the shortcut (same result, more
         QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward each QP's inputs
-        from its second QP on (1: undamped)."""
+        from its second QP on (1: undamped).  ``reference_tail``: the repair also tries a prefix
+        followed by the cells of u_ref held (for a nominal re-solved from the measured state
+        every step, where the tail only shows that the state can be brought to rest; a
+        propagated nominal follows its plan, and a tail at rest stalled the pendulum below its
+        target)."""
         if not 0.0 < damping <= 1.0:
             raise ValueError(f"damping must lie in (0, 1], got {damping!r}")
         t_start = time.perf_counter()
@@ -875,7 +879,7 @@ class TubeMPC:
             # else the prefix (or a shorter one), then the cells of u_ref held from where it
             # ends: a cell is one of (x, u), so the prefix's last cell held keeps the inputs of
             # its motion, where the reference input may bring the nominal to rest (a car stops)
-            for j in dict.fromkeys((lo, max(lo // 2, 1), 1)):
+            for j in dict.fromkeys((lo, max(lo // 2, 1), 1)) if reference_tail else ():
                 tail, _ = self.rollout_modes(short.x_bar[j], np.tile(u_ref, (N - j, 1)), locate,
                                              allowed, cand[j - 1])
                 if tail is not None:
