@@ -305,8 +305,7 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound, sp
     way to the previous OPTIMAL plan's next step, certified while x is in its tube, with K_e
     acting; without a sound plan the shortened solution is taken and is not certified -- unless
     it spans fewer steps than are left of the previous plan (3 < 11), which then goes on,
-    uncertified.  With the sound plan the measured state's re-solve is not even tried: the plan's
-    certified next step is the feasible candidate that goes on (suboptimal MPC)."""
+    uncertified."""
     from agents.abstraction.control.status import Status
 
     mode, mpc = make(N=12)
@@ -318,10 +317,7 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound, sp
     assert first.status == "optimal" and first.certified
     plan, solve = first.solution, mpc.solve
 
-    starts = []
-
     def shortened(*args, **kwargs):
-        starts.append(np.array(args[0], float))
         sol = solve(*args, **kwargs)
         sol.status, sol.horizon = Status.SHORT_HORIZON, span
         return sol
@@ -330,8 +326,6 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound, sp
     A, B, c = affine_map(mode)
     x = A @ x + B @ u + c + np.array([0.001, -0.001])      # inside the plan's tube (|w| <= eps)
     u, info = ctrl.step(x)
-    from_measured = any(np.allclose(x0, x) for x0 in starts)
-    assert from_measured == (not sound)       # the propagated nominal is plan.x_bar[1], not x
     if sound or span < 11:
         assert info.status == "fallback_shifted" and info.certified == sound
         assert np.allclose(u, plan.u_bar[1] - ctrl._gain(mode) @ (x - plan.x_bar[1]))

@@ -13,10 +13,7 @@ Scheme (tube-MPC with a propagated nominal):
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or is not solved as posed (a shortened horizon, relaxed)
   while the one from the measured state is, or every step with ``reinit="always"``
-  (Chisci-style).  The one from the measured state is not tried where the last plan's next step
-  is certified (a sound plan, below, with x in its tube): that step is a feasible, certified
-  candidate and goes on -- suboptimal MPC (Scokaert, Mayne & Rawlings 1999: feasibility, not
-  optimality, carries the argument), and one mode-sequence search per step instead of two.
+  (Chisci-style).
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
   (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``: MPCs of the
   same weights, tried in turn, e.g. with the one-step margin W on the domain and the guards, then
@@ -236,23 +233,18 @@ class HybridController:
                                           reference_tail=self.reinit == "always")
         return sol
 
-    def _plan_goes_on(self, x) -> bool:
-        """Whether the last plan can go on at the measured x: it was solved as posed, has a next
-        step, and x lies in its tube there (certified where the plan is sound, module
-        docstring)."""
+    def _shift_preferred(self, x, new: MPCSolution) -> bool:
+        """Whether the last plan goes on instead of ``new`` (solved, not as posed: shortened or
+        relaxed): the last plan was solved as posed, has a next step, and x lies in its tube
+        there; and either the plan is sound (``sound_plan``: that next step is certified, module
+        docstring) or more of it is left than ``new`` spans (not certified either way, but its
+        continuation is the longer one the model allows: a shortened plan certifies its few
+        steps, not that the state can be stopped after them)."""
         p, k = self.plan, self._plan_step + 1
         return bool(p is not None and p.status == Status.OPTIMAL
                     and p.u_bar is not None and k < len(p.u_bar) and p.tube_halfwidth is not None
-                    and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol))
-
-    def _shift_preferred(self, x, new: MPCSolution) -> bool:
-        """Whether the last plan goes on instead of ``new`` (solved, not as posed: shortened or
-        relaxed): it can go on (``_plan_goes_on``), and either the plan is sound (``sound_plan``:
-        that next step is certified, module docstring) or more of it is left than ``new`` spans
-        (not certified either way, but its continuation is the longer one the model allows: a
-        shortened plan certifies its few steps, not that the state can be stopped after them)."""
-        return self._plan_goes_on(x) and (
-            self.sound_plan or len(self.plan.u_bar) - self._plan_step - 1 > new.horizon)
+                    and np.all(np.abs(x - p.x_bar[k]) <= p.tube_halfwidth[k] + self.tube_tol)
+                    and (self.sound_plan or len(p.u_bar) - k > new.horizon))
 
     def _without_solution(self, x):
         """(status, u_bar, mode) when neither a solution nor a shifted plan exists: the
@@ -338,13 +330,11 @@ class HybridController:
             reinit = True
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-        go_on = not reinit and self.sound_plan and self._plan_goes_on(x)
         sol = self._solve(self.x_bar, shifted=not reinit)
-        if sol.status != Status.OPTIMAL and not reinit and not go_on:
+        if sol.status != Status.OPTIMAL and not reinit:
             # the propagated nominal's problem failed or was not solved as posed (a shortened
             # horizon, relaxed): re-solved from the measured state with E_0 = {0} it may be; the
-            # propagated solution is kept where that is no better. Not where the last plan's
-            # next step is certified: that plan goes on (suboptimal MPC, module docstring)
+            # propagated solution is kept where that is no better
             x_bar_prop, E_prop = self.x_bar, self.E
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
             fresh = self._solve(self.x_bar)
