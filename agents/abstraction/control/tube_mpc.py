@@ -86,8 +86,9 @@ not meet in time; ``info["held_tail"]`` counts the held steps); where that is in
 ``reference_tail``, the prefix (or one of half its steps, or of one step) followed by the cells of
 u_ref held from its end (``info["reference_tail"]``: a cell is one of (x, u), so a held cell keeps
 the prefix's motion going, where the reference input may bring the nominal to rest); where those
-are infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate without a feasible prefix
-passes to the next, and with none "infeasible" (the controller then falls back).  ``guards``
+are infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate
+without a feasible prefix passes to the next, and with none "infeasible" (the controller then
+falls back).  ``guards``
 (optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
 iteration's, so its inputs do not run through an obstacle the final cell-constrained QP would
 then have to avoid, and the cell-constrained ones, where a face is often not a facet of the cell
