@@ -208,6 +208,61 @@ def test_warm_up_pays_the_first_use_of_cells_offline(pendulum_agent):
     assert agent._gains == known              # the same closed loop needs no new one
 
 
+def test_disturbed_warm_up_runs_draw_in_w_reproducibly_and_change_no_action(pendulum_agent,
+                                                                           monkeypatch):
+    """The warm-up's extra runs add a disturbance drawn in the tube's W (seeded: the same draws
+    twice), and what they cache changes no action: an episode after the disturbed warm-up applies
+    the inputs of an episode after the plain one."""
+    from agents.abstraction import identify
+    env, agent, _ = pendulum_agent
+    config = agent.config
+    run_model = identify.model_reaches
+    draws, actions = [], {}
+
+    def recording(agent_, budget, x0=None, disturbance=None):
+        if disturbance is None:
+            return run_model(agent_, budget, x0)
+        drawn = []
+        out = run_model(agent_, budget, x0, lambda t: drawn.append(disturbance(t)) or drawn[-1])
+        draws.append(np.array(drawn))
+        return out
+
+    monkeypatch.setattr(identify, "model_reaches", recording)
+    try:
+        for runs in (0, 3, 3):
+            agent.config = config.replace(control={"warm_up_runs": runs})
+            agent._gains.clear()
+            agent._build_controller()
+            out = agent.warm_up()
+            assert out["disturbed_runs"] == runs and len(out["steps"]) == out["starts"] * (1 + runs)
+            actions[runs] = np.asarray(run_episode(env, agent, seed=5).actions)
+        assert len(draws) == 2 * 3 * out["starts"]
+        w = np.vstack(draws)
+        assert np.all(np.abs(w) <= agent.epsilon) and np.all(np.abs(w).max(0) > 0.5 * agent.epsilon)
+        for first, second in zip(draws[:len(draws) // 2], draws[len(draws) // 2:]):
+            np.testing.assert_array_equal(first, second)        # seeded by the agent's seed
+        np.testing.assert_array_equal(actions[0], actions[3])
+        agent.config = config.replace(control={"warm_up_runs": -1})
+        with pytest.raises(ValueError, match="warm_up_runs"):
+            agent.warm_up()
+    finally:
+        agent.config = config
+        agent._build_controller()
+
+
+def test_model_reaches_adds_the_disturbance_to_every_prediction():
+    from types import SimpleNamespace
+
+    from agents.abstraction import identify
+    from na_envs.task import Box
+    task = SimpleNamespace(initial_state=[0.0], state_low=[-1.0], state_high=[1.0],
+                           target=Box([0.8], [0.9]))
+    agent = SimpleNamespace(task=task, predict=lambda x, episode_start: (np.array([0.0]), None),
+                            network=SimpleNamespace(forward=lambda z: z[:1] + z[1:]))
+    assert identify.model_reaches(agent, 50) == (False, 50)               # u = 0: stays at 0
+    assert identify.model_reaches(agent, 50, disturbance=lambda t: np.array([0.125])) == (True, 7)
+
+
 def test_resizing_to_the_same_tube_keeps_the_controller(pendulum_agent):
     _, agent, _ = pendulum_agent
     bound = np.asarray(agent.report["disturbance_bound"], float)

@@ -35,7 +35,7 @@ def test_old_flat_file_loads_into_the_sections():
     # closed loop) changed since
     assert cfg == preset("vehicle", "default", horizon=20, tighten="safety", gain_r=(),
                          slice="joint", heuristic="box", compare=False,
-                         error_bound={"closed_loop_rounds": 0})
+                         error_bound={"closed_loop_rounds": 0, "closed_loop_episodes": 4})
     assert cfg.data.source == "uniform" and cfg.error_bound.kind == "heldout_max"
     assert cfg.control.horizon == 20 and cfg.trajectory.horizon == 0
     assert cfg.model.hidden == (25,) and isinstance(cfg.control.q_weights, tuple)

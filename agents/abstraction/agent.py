@@ -234,10 +234,16 @@ class AbstractionAgent:
         in a control step: the controller runs in closed loop on the network
         (``identify.model_reaches``) from the task's initial state and, with target or waypoint
         tracking, the low and high corners of its initial box, each for the episode's step budget
-        or until the target. The cells, gains and margins are kept (they do not depend on eps);
-        the nominal, the tube and the log are reset. ``control.warm_up=False`` skips it. Returns,
-        and keeps in ``report["warm_up"]``: starts, steps, seconds."""
-        if not self.config.control.warm_up:
+        or until the target; then ``control.warm_up_runs`` times more from each start with a
+        disturbance drawn uniformly in the tube's W at every step, x+ = NN(x, u) + w (seeded by
+        the agent's seed), so that the cells next to the model's own path -- those the real loop,
+        whose error is bounded by W, visits -- are met too (not with trajectory tracking, which
+        re-optimises a disturbed run's nominal at once). The cells, gains and margins are kept
+        (they do not depend on eps); the nominal, the tube and the log are reset.
+        ``control.warm_up=False`` skips it. Returns, and keeps in ``report["warm_up"]``: starts,
+        disturbed runs, steps, seconds."""
+        control = self.config.control
+        if not control.warm_up:
             return {}
         t0 = time.perf_counter()
         task = self.task
@@ -247,9 +253,18 @@ class AbstractionAgent:
             starts += [np.asarray(box.low, float), np.asarray(box.high, float)]
         budget = identify.episode_budget(self.env)
         steps = [identify.model_reaches(self, budget, x0)[1] for x0 in starts]
+        if int(control.warm_up_runs) != control.warm_up_runs or control.warm_up_runs < 0:
+            raise ValueError(f"control.warm_up_runs must be a non-negative integer, got "
+                             f"{control.warm_up_runs!r}")
+        runs = int(control.warm_up_runs) if self._tracker is None else 0
+        rng, w = np.random.default_rng(self.seed), np.asarray(self.epsilon, float)
+        for _ in range(runs):
+            steps += [identify.model_reaches(self, budget, x0, lambda t: rng.uniform(-w, w))[1]
+                      for x0 in starts]
         self._controller.reset()
         self._log = []
-        out = {"starts": len(starts), "steps": steps, "seconds": time.perf_counter() - t0}
+        out = {"starts": len(starts), "disturbed_runs": runs, "steps": steps,
+               "seconds": time.perf_counter() - t0}
         self.report["warm_up"] = out
         return out
 

@@ -128,6 +128,8 @@ class ControlConfig:
     warm_up: bool = True                # after learning, run the controller on the model from
                                         # the initial set: cells, gains and margins offline
                                         # (AbstractionAgent.warm_up)
+    warm_up_runs: int = 4               # warm-up: runs more per start, disturbed in W (the
+                                        # leg's first-episode p99 23 -> 11 ms: docs/experiments.md)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
                                         # "one_step" E_i = W (reinit="always": certifies the next
@@ -283,10 +285,12 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         "paper": _config(samples=1500, hidden=(25,), target="next_state", **_PAPER_TRAINING,
                          **_VEHICLE_CONTROL, **_VEHICLE_PLANNING),
         # eps refined on the closed loop's own transitions (agent.refine_error_bound): the
-        # uniform held-out max covers 87-94 % of them, one refit 100 %
+        # uniform held-out max covers 87-94 % of them, one refit 100 %; 8 episodes a round, not 4:
+        # over 20 seeds the tube held in 99.97 % of steps, not 99.84 % (docs/experiments.md)
         "default": _config(samples=1500, hidden=(25,), target="delta",
                            train_options={"epochs": 400, "batch_size": 64}, **_VEHICLE_CONTROL,
-                           **_VEHICLE_PLANNING, error_bound={"closed_loop_rounds": 2}),
+                           **_VEHICLE_PLANNING,
+                           error_bound={"closed_loop_rounds": 2, "closed_loop_episodes": 8}),
         "quick": _config(samples=1500, hidden=(25,), target="delta",
                          train_options={"epochs": 200, "batch_size": 64}, **_VEHICLE_CONTROL,
                          **_VEHICLE_PLANNING),

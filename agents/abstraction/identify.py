@@ -61,16 +61,19 @@ def episode_budget(env) -> int:
     return int(steps) if steps else DEFAULT_BUDGET
 
 
-def model_reaches(agent, budget: int, x0=None) -> tuple[bool, int]:
+def model_reaches(agent, budget: int, x0=None, disturbance=None) -> tuple[bool, int]:
     """Run ``agent`` (its controller as configured) in closed loop on its own network from ``x0``
     (default the task's initial state) for up to ``budget`` steps: (reached the target, steps
-    run). Leaving the domain ends the run unreached."""
+    run). Leaving the domain ends the run unreached. ``disturbance``: None, or a callable
+    ``w(t)`` added to every predicted state, x+ = NN(x, u) + w(t)."""
     task = agent.task
     x = np.asarray(task.initial_state if x0 is None else x0, float)
     low, high = np.asarray(task.state_low, float), np.asarray(task.state_high, float)
     for t in range(budget):
         u, _ = agent.predict(x, episode_start=t == 0)
         x = np.asarray(agent.network.forward(np.concatenate([x, np.asarray(u, float)])), float)
+        if disturbance is not None:
+            x = x + disturbance(t)
         if not np.all(np.isfinite(x)) or np.any(x < low) or np.any(x > high):
             return False, t + 1
         if task.target.contains(x):
