@@ -128,8 +128,8 @@ class ControlConfig:
     warm_up: bool = True                # after learning, run the controller on the model from
                                         # the initial set: cells, gains and margins offline
                                         # (AbstractionAgent.warm_up)
-    warm_up_runs: int = 4               # warm-up: runs more per start, disturbed in W (the
-                                        # leg's first-episode p99 23 -> 11 ms: docs/experiments.md)
+    warm_up_runs: int = 0               # warm-up: runs more per start, disturbed in W (the
+                                        # leg's preset: 4; docs/experiments.md)
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
     tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
                                         # "one_step" E_i = W (reinit="always": certifies the next
@@ -267,8 +267,10 @@ _VEHICLE_PLANNING = dict(slice="input", heuristic="geodesic", compare=True)
 # loop contracts slowly (rho(A - B K) 0.98) it outgrew the gap between the target and the domain
 # wall within the horizon, leaving 88 % of one seed's steps on shortened horizons (20 seeds:
 # 92.4 % certified with it, 99.6 % without; docs/experiments.md).
+# warm-up runs disturbed in W: the leg's slow steps are cells met first in the real loop (p99 over
+# 20 seeds 24.1 -> 15.0 ms; on the vehicle, whose slow steps are new mode sequences, no gain)
 _LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="safety",
-                    tube="one_step")
+                    tube="one_step", warm_up_runs=4)
 _SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
                         q_weights=(1.0, 0.01), reinit="always", tighten="safety")
 _PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory_tube="one_step",
