@@ -245,6 +245,9 @@ class AbstractionAgent:
         control = self.config.control
         if not control.warm_up:
             return {}
+        if int(control.warm_up_runs) != control.warm_up_runs or control.warm_up_runs < 0:
+            raise ValueError(f"control.warm_up_runs must be a non-negative integer, got "
+                             f"{control.warm_up_runs!r}")
         t0 = time.perf_counter()
         task = self.task
         starts = [np.asarray(task.initial_state, float)]
@@ -253,9 +256,6 @@ class AbstractionAgent:
             starts += [np.asarray(box.low, float), np.asarray(box.high, float)]
         budget = identify.episode_budget(self.env)
         steps = [identify.model_reaches(self, budget, x0)[1] for x0 in starts]
-        if int(control.warm_up_runs) != control.warm_up_runs or control.warm_up_runs < 0:
-            raise ValueError(f"control.warm_up_runs must be a non-negative integer, got "
-                             f"{control.warm_up_runs!r}")
         runs = int(control.warm_up_runs) if self._tracker is None else 0
         rng, w = np.random.default_rng(self.seed), np.asarray(self.epsilon, float)
         for _ in range(runs):
