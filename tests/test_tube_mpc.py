@@ -506,6 +506,45 @@ def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_
     assert np.all(s.x_bar[:, 0] <= 1.0 + 1e-9)
 
 
+def test_where_the_iterated_modes_give_only_a_shortened_plan_the_initial_modes_full_plan_wins():
+    """Rolled out from u = 0 the modes are all "rest"; one iteration moves them to "go" first.
+    Where the iterated modes admit no full-horizon plan (the solver is made to say so for every
+    full-horizon QP with a "go" step) and their repair leaves a shortened one, the initial modes'
+    full-horizon plan, solved as posed, is the solution (``info["initial_modes"]``); it is not
+    tried where the repair gives a full-horizon plan."""
+    from agents.abstraction.control.status import Status
+    from agents.abstraction.control.tube_mpc import MPCSolution
+    A, B, c = np.eye(1), 0.1 * np.eye(1), np.zeros(1)
+    go = Mode(A, B, c, *box([0, 0.5], [1, 1]), "go")
+    rest = Mode(A, B, c, *box([0, -1], [1, 0.5]), "rest")
+
+    def locate(z):
+        return go if z[1] >= 0.5 else rest
+
+    mpc = TubeMPC(np.eye(1), 0.01 * np.eye(1), horizon=20, x_low=[0.0], x_high=[1.0],
+                  u_low=[-1.0], u_high=[1.0], w_bound=[0.01], gain=np.array([[5.0]]))
+    solve = mpc.solve
+
+    def no_full_go_plan(x0, modes, *args, cell_constraints=True, **kw):
+        if cell_constraints and len(modes) == 20 and any(m.key == "go" for m in modes):
+            return MPCSolution(Status.INFEASIBLE, None, None, list(modes), 20)
+        return solve(x0, modes, *args, cell_constraints=cell_constraints, **kw)
+
+    x0 = np.array([0.5])
+    args = dict(x_ref=[1.0], u_ref=[0.0], u_init=np.zeros((20, 1)), max_iter=1, shortcut=False)
+    assert {m.key for m in mpc.rollout_modes(x0, np.zeros((20, 1)), locate)[0]} == {"rest"}
+    mpc.solve = no_full_go_plan
+    s = mpc.solve_sequence(x0, locate, **args)
+    assert s.status == "optimal" and s.horizon == 20 and s.info.get("initial_modes")
+    assert [m.key for m in s.modes] == ["rest"] * 20
+    for i in range(s.horizon):
+        assert s.modes[i].contains(np.concatenate([s.x_bar[i], s.u_bar[i]]), tol=1e-7)
+    mpc.solve = solve                        # the iterated modes' plan exists: it is taken
+    s = mpc.solve_sequence(x0, locate, **args)
+    assert s.status == "optimal" and "initial_modes" not in s.info
+    assert "go" in {m.key for m in s.modes}
+
+
 def test_iteration_runs_over_the_steps_before_the_tube_empties_the_input_box():
     """With a gain whose closed loop diverges, the stage-wise tube empties the tightened input box
     before step N, so no QP over N steps exists: the mode-sequence iteration then runs over the

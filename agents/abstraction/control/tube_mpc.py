@@ -86,7 +86,8 @@ not meet in time; ``info["held_tail"]`` counts the held steps); where that is in
 ``reference_tail``, the prefix (or one of half its steps, or of one step) followed by the cells of
 u_ref held from its end (``info["reference_tail"]``: a cell is one of (x, u), so a held cell keeps
 the prefix's motion going, where the reference input may bring the nominal to rest); where those
-are infeasible too, the prefix alone is returned (status "short_horizon"); only a candidate
+are infeasible too, the full-horizon plan of the initial modes where it is solved as posed
+(``info["initial_modes"]``), else the prefix alone (status "short_horizon"); only a candidate
 without a feasible prefix passes to the next, and with none "infeasible" (the controller then
 falls back).  ``guards``
 (optional, the agent's obstacle faces): half-spaces per mode, tightened, in every QP -- the
@@ -864,10 +865,10 @@ class TubeMPC:
             # feasible prefix's own prefixes are feasible, so bisect), then the full horizon again
             # with the steps after k held in the prefix's last cell (the rollout's cell changes
             # there are what the tightened QP could not meet in time); else the k-step plan
-            # ("short_horizon").  The candidates come in order of preference: a repaired or
-            # shortened plan of the iterated modes wins over the initial modes' full plan, which
-            # may keep the nominal in a cell the cost wants to leave (measured on the pendulum:
-            # the hold drifted out of its target).
+            # ("short_horizon").  The candidates come in order of preference: a repaired plan of
+            # the iterated modes wins over the initial modes' full plan, which may keep the
+            # nominal in a cell the cost wants to leave (measured on the pendulum: the hold
+            # drifted out of its target); a shortened one does not.
             lo = _longest_true(lambda k: final_qp(cand, k).ok, N, self._prefix_hint)
             self._prefix_hint = lo or None
             if lo == 0:
@@ -890,6 +891,14 @@ class TubeMPC:
                         break
             if final.ok:
                 break
+            # a shortened plan of the iterated modes gives way to the initial modes' full plan
+            # where that is solved as posed (one QP; on the pendulum's hold most such steps)
+            if cand is modes and first_modes is not modes:
+                alt = final_qp(first_modes, N)
+                if alt.status == Status.OPTIMAL:
+                    final = alt
+                    final.info["initial_modes"] = True
+                    break
             final = short
             if final.status == Status.OPTIMAL:
                 final.status = Status.SHORT_HORIZON
