@@ -475,13 +475,9 @@ def test_infeasible_rollout_is_repaired_by_holding_the_feasible_prefixs_cell():
         assert s.modes[i].contains(z, tol=1e-7) and locate(z) is s.modes[i]
 
 
-def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_of_u_ref():
-    """A cell is one of (x, u): on x+ = x + 0.1 u, cell "go" has u >= 0.5, cell "rest" u <= 0.5.
-    Rolled out with u = 1 the sequence is all "go" and leaves the domain x <= 1; its longest
-    feasible prefix, held in "go" for the rest, leaves it too (the held cell keeps the car
-    moving).  With ``reference_tail``, the prefix followed by the cells of u_ref = 0 held from its
-    end (rest) is a full-horizon plan solved as posed, every step in its cell; without it, the
-    shortened prefix."""
+def _go_rest():
+    """(locate, mpc) on x+ = x + 0.1 u, x in [0, 1]: cell "go" has u >= 0.5, cell "rest" u <= 0.5;
+    a 20-step tube-MPC with a fixed gain."""
     A, B, c = np.eye(1), 0.1 * np.eye(1), np.zeros(1)
     go = Mode(A, B, c, *box([0, 0.5], [1, 1]), "go")
     rest = Mode(A, B, c, *box([0, -1], [1, 0.5]), "rest")
@@ -491,6 +487,17 @@ def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_
 
     mpc = TubeMPC(np.eye(1), 0.01 * np.eye(1), horizon=20, x_low=[0.0], x_high=[1.0],
                   u_low=[-1.0], u_high=[1.0], w_bound=[0.01], gain=np.array([[5.0]]))
+    return locate, mpc
+
+
+def test_where_the_held_cell_keeps_moving_the_prefix_comes_to_rest_in_the_cells_of_u_ref():
+    """A cell is one of (x, u): on x+ = x + 0.1 u, cell "go" has u >= 0.5, cell "rest" u <= 0.5.
+    Rolled out with u = 1 the sequence is all "go" and leaves the domain x <= 1; its longest
+    feasible prefix, held in "go" for the rest, leaves it too (the held cell keeps the car
+    moving).  With ``reference_tail``, the prefix followed by the cells of u_ref = 0 held from its
+    end (rest) is a full-horizon plan solved as posed, every step in its cell; without it, the
+    shortened prefix."""
+    locate, mpc = _go_rest()
     x0, U = np.array([0.5]), np.ones((20, 1))
     assert [m.key for m in mpc.rollout_modes(x0, U, locate)[0]] == ["go"] * 20
     args = dict(x_ref=[1.0], u_ref=[0.0], u_init=U, max_iter=0)
@@ -514,15 +521,7 @@ def test_where_the_iterated_modes_give_only_a_shortened_plan_the_initial_modes_f
     tried where the repair gives a full-horizon plan."""
     from agents.abstraction.control.status import Status
     from agents.abstraction.control.tube_mpc import MPCSolution
-    A, B, c = np.eye(1), 0.1 * np.eye(1), np.zeros(1)
-    go = Mode(A, B, c, *box([0, 0.5], [1, 1]), "go")
-    rest = Mode(A, B, c, *box([0, -1], [1, 0.5]), "rest")
-
-    def locate(z):
-        return go if z[1] >= 0.5 else rest
-
-    mpc = TubeMPC(np.eye(1), 0.01 * np.eye(1), horizon=20, x_low=[0.0], x_high=[1.0],
-                  u_low=[-1.0], u_high=[1.0], w_bound=[0.01], gain=np.array([[5.0]]))
+    locate, mpc = _go_rest()
     solve = mpc.solve
 
     def no_full_go_plan(x0, modes, *args, cell_constraints=True, **kw):
