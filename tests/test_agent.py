@@ -250,19 +250,6 @@ def test_disturbed_warm_up_runs_draw_in_w_reproducibly_and_change_no_action(pend
         agent._build_controller()
 
 
-def test_model_reaches_adds_the_disturbance_to_every_prediction():
-    from types import SimpleNamespace
-
-    from agents.abstraction import identify
-    from na_envs.task import Box
-    task = SimpleNamespace(initial_state=[0.0], state_low=[-1.0], state_high=[1.0],
-                           target=Box([0.8], [0.9]))
-    agent = SimpleNamespace(task=task, predict=lambda x, episode_start: (np.array([0.0]), None),
-                            network=SimpleNamespace(forward=lambda z: z[:1] + z[1:]))
-    assert identify.model_reaches(agent, 50) == (False, 50)               # u = 0: stays at 0
-    assert identify.model_reaches(agent, 50, disturbance=lambda t: np.array([0.125])) == (True, 7)
-
-
 def test_resizing_to_the_same_tube_keeps_the_controller(pendulum_agent):
     _, agent, _ = pendulum_agent
     bound = np.asarray(agent.report["disturbance_bound"], float)

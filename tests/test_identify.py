@@ -37,19 +37,27 @@ def test_horizons_are_fractions_of_the_budget_and_longer_than_the_mpc():
     assert identify.horizons(100, 20) == [40, 50]
 
 
-def test_model_reaches_runs_the_controller_on_the_network():
-    """A scalar integrator x+ = x + u on [-1, 1], target [0.8, 0.9]: a controller that pushes
-    right reaches it, one that pushes left leaves the domain."""
+def _integrator(u):
+    """An agent on the scalar integrator x+ = x + u on [-1, 1], target [0.8, 0.9], that applies
+    the constant input u."""
     task = SimpleNamespace(initial_state=[0.0], state_low=[-1.0], state_high=[1.0],
                            target=Box([0.8], [0.9]))
+    return SimpleNamespace(task=task, predict=lambda x, episode_start: (np.array([u]), None),
+                           network=SimpleNamespace(forward=lambda z: z[:1] + z[1:]))
 
-    def agent(u):
-        return SimpleNamespace(task=task, predict=lambda x, episode_start: (np.array([u]), None),
-                               network=SimpleNamespace(forward=lambda z: z[:1] + z[1:]))
 
-    assert identify.model_reaches(agent(0.125), 50) == (True, 7)
-    assert identify.model_reaches(agent(-0.3), 50) == (False, 4)
-    assert identify.model_reaches(agent(0.0), 20) == (False, 20)
+def test_model_reaches_runs_the_controller_on_the_network():
+    """A controller that pushes right reaches the target, one that pushes left leaves the
+    domain."""
+    assert identify.model_reaches(_integrator(0.125), 50) == (True, 7)
+    assert identify.model_reaches(_integrator(-0.3), 50) == (False, 4)
+    assert identify.model_reaches(_integrator(0.0), 20) == (False, 20)
+
+
+def test_model_reaches_adds_the_disturbance_to_every_prediction():
+    """u = 0 stays at 0; a disturbance of 0.125 a step carries the state into the target."""
+    push = lambda t: np.array([0.125])                                    # noqa: E731
+    assert identify.model_reaches(_integrator(0.0), 50, disturbance=push) == (True, 7)
 
 
 def _quick(config):
