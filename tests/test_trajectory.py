@@ -208,6 +208,24 @@ def test_one_step_tracker_reoptimises_every_step_until_the_last_ones():
     assert after is None and abs(x[0] - np.pi) < 0.15
 
 
+def test_one_step_tracker_re_solves_its_own_cells_inside_the_tube_and_re_optimises_outside():
+    """Inside the tube the routine re-solve is one QP over the warm start's cells (certified, no
+    line search); after a kick out of the tube the sequential QP runs (more than one QP)."""
+    mpc = make_mpc(tube="one_step")
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-1.0], [1.0], min_horizon=20)
+    x, rng = np.zeros(2), np.random.default_rng(1)
+    tracker.start(x)
+    seen = []
+    for t in range(12):
+        if t == 10:
+            x = x + np.array([0.0, 0.3])
+        u, info = tracker.step(x)
+        seen.append((tracker.last_in_tube, tracker.solution.qp_solves, info.certified))
+        x = step(x, u) + rng.uniform(-1e-4, 1e-4, 2)
+    assert seen[1:10] == [(True, 1, True)] * 9
+    assert seen[10][0] is False and seen[10][1] > 1
+
+
 def _certified_steps(tracker, s, steps, rng, check=None):
     """Track s from its start for ``steps`` steps with |w| <= eps; each step's ``certified``
     (``check(k, NN(x, u), info)`` after step k - 1)."""
@@ -293,8 +311,8 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
             super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0])
             self.results, self.calls = {"warm": warm, "cold": cold}, []
 
-        def optimise(self, x0, u_init=None, horizon=None, sample=True):
-            kind = "cold" if u_init is None else "warm"
+        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None):
+            kind = "cold" if u_init is None else "qp" if max_iter == 0 else "warm"
             self.calls.append((kind, sample))
             return self.results[kind]
 
@@ -306,4 +324,12 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
             (sol("uncertified", 2.0), sol("uncertified", 5.0), "warm", [("warm", False), ("cold", True)])]:
         tracker = Scripted(warm, cold)
         assert tracker.reoptimise(np.zeros(2), U) is tracker.results[kept]
+        assert tracker.calls == calls
+    # inside the tube the warm start's own cells are re-solved first (one QP, no line search);
+    # the sequential QP and the cold start follow only where that is not certified
+    for qp, kept, calls in [(sol("optimal", 9.0), "qp", [("qp", False)]),
+                            (sol("uncertified", 2.0), "warm", [("qp", False), ("warm", False)])]:
+        tracker = Scripted(sol("optimal", 9.0), sol("optimal", 1.0))
+        tracker.results["qp"] = qp
+        assert tracker.reoptimise(np.zeros(2), U, in_tube=True) is tracker.results[kept]
         assert tracker.calls == calls

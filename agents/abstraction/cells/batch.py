@@ -48,6 +48,10 @@ class BatchModel:
         self._const = np.flatnonzero(complex._bit_const >= 0)     # faces not cutting D
         self._const_bits = complex._bit_const[self._const] == 1
         self._spans = [(int(a), int(b)) for a, b in spans]     # obstacle bit ranges
+        # every span's columns side by side, and where each starts (one reduceat for them all)
+        self._span_cols = np.concatenate([np.arange(a, b) for a, b in self._spans]) \
+            if self._spans else np.zeros(0, int)
+        self._span_starts = np.cumsum([0] + [b - a for a, b in self._spans[:-1]])
 
     @classmethod
     def for_complex(cls, complex, labels=None) -> "BatchModel | None":
@@ -78,10 +82,10 @@ class BatchModel:
 
     def barrier(self, bits) -> np.ndarray:
         """(S,) bool: whether each pattern's cell is a barrier (inside some obstacle)."""
-        out = np.zeros(len(bits), dtype=bool)
-        for a, b in self._spans:
-            out |= ~bits[:, a:b].any(axis=1)
-        return out
+        if not self._spans:
+            return np.zeros(len(bits), dtype=bool)
+        inside = ~np.logical_or.reduceat(bits[:, self._span_cols], self._span_starts, axis=1)
+        return inside.any(axis=1)
 
     def next_state(self, Z, bits) -> np.ndarray:
         """(S, n): A_sigma x + B_sigma u + c_sigma at each row z = [x; u] of Z (not clipped), with

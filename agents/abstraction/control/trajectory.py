@@ -41,8 +41,11 @@ of the trajectory is re-optimised from the measured state (shrinking horizon, wa
 the remaining inputs; the sampled starts too if that gives no certified trajectory:
 ``reoptimise``; ``start`` with a warm start does the same, e.g. an episode that starts elsewhere
 than the offline trajectory, warm-started with its inputs).  With
-``tube="one_step"`` (its margin holds for one step only) it is re-optimised at every step, as
-the receding-horizon controller re-solves.  With fewer than ``min_horizon`` steps left it is no
+``tube="one_step"`` (its margin holds for one step only) it is re-solved at every step, as
+the receding-horizon controller re-solves: while the measured state is in the tube, first by one
+QP over the cells of the warm start's rollout (the tube-MPC on those cells, every step in its
+cell: a certified re-solve costs one QP instead of the line search's QPs and rollouts), the
+sequential QP only where that is not certified.  With fewer than ``min_horizon`` steps left it is no
 longer re-optimised; when it is used up, ``step`` returns None and the agent's receding-horizon
 controller takes over (catch and hold the target) -- or, with the agent's
 ``trajectory_restart``, a new trajectory is started before that while outside the target.
@@ -65,33 +68,39 @@ __all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "sampled_star
            "optimise_multistart", "TrajectoryTracker"]
 
 
+def rollout_objective(mpc: TubeMPC, X, U, replaced, x_ref, u_ref, terminal=None):
+    """(J, violation), each (S,), of S rollouts at once: X (S, N + 1, n) the states from x0, U
+    (S, N, m) the inputs, replaced (S, N) whether a step's mode was replaced (a disallowed cell).
+
+    J is the cost (33), sum_{i<N-1} ||x_{i+1} - x_r||_Q^2 + ||x_N - x_r||_P^2 + sum_i ||u_i - u_r||_R^2,
+    plus ``mpc.soft_weight`` times the penalty: the violation (the total distance of the predicted
+    states outside the domain box and the number of replaced steps) and, for a state terminal set
+    H x_N <= h, the QP's exact penalty s + s^2 of its largest violation s."""
+    D, DU = X[:, 1:] - x_ref, U - u_ref
+    J = np.einsum("sni,ij,snj->s", D[:, :-1], mpc.Q, D[:, :-1]) \
+        + np.einsum("si,ij,sj->s", D[:, -1], mpc.P, D[:, -1]) \
+        + np.einsum("sni,ij,snj->s", DU, mpc.R, DU)
+    violation = np.sum(replaced, axis=1) + (np.maximum(X[:, 1:] - mpc.x_high, 0).sum((1, 2))
+                                             + np.maximum(mpc.x_low - X[:, 1:], 0).sum((1, 2)))
+    penalty = violation
+    if terminal is not None and not terminal.joint:
+        slack = np.maximum(0.0, np.max(X[:, -1] @ terminal.H.T - terminal.h, axis=1))
+        penalty = violation + slack + slack ** 2
+    return J + mpc.soft_weight * penalty, violation
+
+
 def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=None):
     """(J, modes, states, violation) of the inputs U rolled through the piecewise model from x0
-    (module docstring); states is (len(U) + 1, n); violation > 0 when a step is in a disallowed
-    cell or a predicted state outside the domain.
-
-    J is the cost (33) of the rollout plus ``mpc.soft_weight`` times the total distance of the
-    predicted states outside the domain box and the number of steps in disallowed cells, plus
-    the QP's exact penalty soft_weight (s + s^2) on the largest violation s of a state terminal
-    set H x_N <= h."""
+    (``rollout_objective``); states is (len(U) + 1, n); violation > 0 when a step is in a
+    disallowed cell or a predicted state outside the domain."""
     # a disallowed step keeps the previous mode (TubeMPC.rollout_modes), so the final QP keeps it
     # in an allowed cell (or fails); the step is penalised
     modes, states, replaced = mpc.rollout_modes(x0, U, locate, allowed, with_replaced=True)
     if modes is None:
         return np.inf, None, None, np.inf
-    J, penalty, N = 0.0, 0.0, len(U)
-    for i, u in enumerate(np.asarray(U, float)):
-        if replaced[i]:
-            penalty += 1.0
-        x = states[i + 1]
-        d, du = x - x_ref, u - u_ref
-        J += d @ ((mpc.P if i == N - 1 else mpc.Q) @ d) + du @ (mpc.R @ du)
-        penalty += np.maximum(x - mpc.x_high, 0).sum() + np.maximum(mpc.x_low - x, 0).sum()
-    violation = penalty
-    if terminal is not None and not terminal.joint:
-        slack = max(0.0, float(np.max(terminal.H @ states[-1] - terminal.h)))
-        penalty += slack + slack ** 2
-    return float(J + mpc.soft_weight * penalty), modes, states, float(violation)
+    J, violation = rollout_objective(mpc, states[None], np.asarray(U, float)[None],
+                                     np.asarray(replaced)[None], x_ref, u_ref, terminal)
+    return float(J[0]), modes, states, float(violation[0])
 
 
 def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
@@ -101,7 +110,8 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     (default ``mpc.N``), with ``info["iterations"]``, ``info["rollout_cost"]`` (J of the last
     accepted inputs), ``info["rollout_costs"]`` (J of the start and of every accepted step) and
     ``info["line_search"]`` (the step sizes taken).  ``u_init`` (k x m, k <= horizon) warm-starts it
-    (padded with its last input); default u_ref held."""
+    (padded with its last input); default u_ref held.  ``max_iter=0``: no line search, the
+    final QP alone (the tube-MPC over the cells of u_init's rollout)."""
     t_start = time.perf_counter()
     N = mpc.N if horizon is None else int(horizon)
     x0 = np.asarray(x0, float)
@@ -159,21 +169,20 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     return final
 
 
-def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref) -> np.ndarray:
-    """``rollout_cost``'s J (no terminal set) of every input sequence in Us (S x N x m) at once,
-    through ``batch`` (a ``cells.batch.BatchModel``: the patterns, maps and barrier flags of the
-    cells without building them); the same rules as ``rollout_modes``: a step in a barrier cell
-    keeps the previous step's mode (with ``guards``, for the rest of the horizon), is penalised,
-    and at step 0 makes J infinite.  Equal to ``rollout_cost`` up to rounding."""
+def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref, terminal=None) -> np.ndarray:
+    """``rollout_cost``'s J of every input sequence in Us (S x N x m) at once, through ``batch``
+    (a ``cells.batch.BatchModel``: the patterns, maps and barrier flags of the cells without
+    building them); the same rules as ``rollout_modes``: a step in a barrier cell keeps the
+    previous step's mode (with ``guards``, for the rest of the horizon), is penalised, and at step
+    0 makes J infinite.  Equal to ``rollout_cost`` up to the rounding of the maps."""
     Us = np.asarray(Us, float)
     S, N, _ = Us.shape
     X = np.tile(np.asarray(x0, float), (S, 1))
-    J, penalty = np.zeros(S), np.zeros(S)
+    states, replaced = [X], np.zeros((S, N), dtype=bool)
     held = np.zeros(S, dtype=bool)
     dead, prev = None, None
     for i in range(N):
-        U = Us[:, i]
-        Z = np.hstack([X, U])
+        Z = np.hstack([X, Us[:, i]])
         bits = batch.patterns(Z)
         swap = held | batch.barrier(bits)
         if i == 0:
@@ -184,11 +193,9 @@ def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref) -> np.ndarray:
                 held = swap
         X = batch.next_state(Z, bits)
         prev = bits
-        D, DU = X - x_ref, U - u_ref
-        W = mpc.P if i == N - 1 else mpc.Q
-        J += np.einsum("si,ij,sj->s", D, W, D) + np.einsum("si,ij,sj->s", DU, mpc.R, DU)
-        penalty += swap + np.maximum(X - mpc.x_high, 0).sum(1) + np.maximum(mpc.x_low - X, 0).sum(1)
-    J = J + mpc.soft_weight * penalty
+        states.append(X)
+        replaced[:, i] = swap
+    J, _ = rollout_objective(mpc, np.stack(states, axis=1), Us, replaced, x_ref, u_ref, terminal)
     J[dead] = np.inf
     return J
 
@@ -280,22 +287,33 @@ class TrajectoryTracker:
         self.last_in_tube = None    # whether the last measured x lay in its step's tube
         self.last_x_pred = None     # the nominal the last step was predicted at
 
-    def optimise(self, x0, u_init=None, horizon=None, sample: bool = True) -> MPCSolution:
+    def optimise(self, x0, u_init=None, horizon=None, sample: bool = True,
+                 max_iter: int | None = None) -> MPCSolution:
         """The trajectory from x0: from ``u_init`` (None: u_ref held) and, with ``sampling`` and
-        ``sample``, from the sampled starts too."""
+        ``sample``, from the sampled starts too; ``max_iter`` QPs of the line search (default the
+        tracker's)."""
         sampling = dict(self.sampling, rng=self._rng) if sample and self.sampling.get("samples") \
             else {}
         return optimise_multistart(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
                                    self.terminal, u_inits=(u_init,), horizon=horizon,
-                                   max_iter=self.max_iter, **sampling)
+                                   max_iter=self.max_iter if max_iter is None else max_iter,
+                                   **sampling)
 
-    def reoptimise(self, x0, u_init, horizon=None) -> MPCSolution:
-        """The trajectory from x0 warm-started with ``u_init`` alone, and only where that is not
-        certified (OPTIMAL) also from a cold start -- u_ref held, as the offline trajectory
-        started, and the sampled starts (``optimise``) -- the best of them by ``_rank``: a warm
-        start from another state can lead the local optimisation astray (a mountain car started
-        0.06 further up its valley, where the offline inputs rock it at the wrong times)."""
-        new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
+    def reoptimise(self, x0, u_init, horizon=None, in_tube: bool = False) -> MPCSolution:
+        """The trajectory from x0 warm-started with ``u_init``.  With ``in_tube`` (x0 within the
+        tube of the nominal the warm start continues: the one-step tube's routine re-solve)
+        first the modes of its rollout re-solved by one QP, every step in its cell
+        (``optimise_trajectory`` with no line search: the tube-MPC over the warm start's cells).
+        Where that is not certified (OPTIMAL), or x0 left the tube, the sequential QP from the
+        warm start; where that is not certified either, also a cold start -- u_ref held, as the
+        offline trajectory started, and the sampled starts (``optimise``) -- the best of them by
+        ``_rank``: a warm start from another state can lead the local optimisation astray (a
+        mountain car started 0.06 further up its valley, where the offline inputs rock it at the
+        wrong times)."""
+        new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0) \
+            if in_tube else None
+        if new is None or new.status != Status.OPTIMAL:
+            new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
         if new.status != Status.OPTIMAL:
             cold = self.optimise(x0, u_init=None, horizon=horizon)
             if _rank(cold) < _rank(new):
@@ -345,7 +363,7 @@ class TrajectoryTracker:
         self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
         reoptimised = False
         if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
-            new = self.reoptimise(x, s.u_bar[k:], horizon=s.horizon - k)
+            new = self.reoptimise(x, s.u_bar[k:], horizon=s.horizon - k, in_tube=in_tube)
             self.reoptimisations += 1
             reoptimised = True
             if new.ok:
