@@ -5,7 +5,7 @@ import pytest
 
 from agents.abstraction.control.minimax import robust_gain
 from agents.abstraction.control.trajectory import (TrajectoryTracker, optimise_multistart, optimise_trajectory,
-                                           rollout_cost, sampled_starts)
+                                           repair_first_inputs, rollout_cost, sampled_starts)
 from agents.abstraction.control.tube_mpc import TubeMPC
 from tests._control_fixtures import Mode, box
 
@@ -226,6 +226,31 @@ def test_one_step_tracker_re_solves_its_own_cells_inside_the_tube_and_re_optimis
     assert seen[10][0] is False and seen[10][1] > 1
 
 
+def test_a_warm_start_whose_first_cell_leaves_no_way_back_is_repaired_in_its_first_input():
+    """x+ = x + 0.1 u, cells slabs 0.1 wide in u, the wall x <= 1 tightened by eps = 0.05: from
+    x0 = 0.97 (a measured state just beyond the tightened wall) the warm start's cells (u in
+    [0, 0.1]) admit no certified trajectory; its first input repaired (the QP without cell rows
+    brakes) and re-solved over the cells of the rollout is certified and inside the wall."""
+    slabs = []
+    for k in range(-10, 10):
+        H, h = box([-2.0, k / 10], [2.0, (k + 1) / 10])
+        slabs.append(Mode(np.eye(1), np.array([[0.1]]), np.zeros(1), H, h, f"u{k}"))
+
+    def in_slab(z):
+        return next((md for md in slabs if md.contains(z, tol=1e-12)), None)
+
+    mpc = TubeMPC(np.eye(1), 0.01 * np.eye(1), horizon=5, x_low=[-2.0], x_high=[1.0],
+                  u_low=[-1.0], u_high=[1.0], w_bound=[0.05], gain=np.zeros((1, 1)),
+                  tube="one_step")
+    x0, U = np.array([0.97]), np.full((5, 1), 0.05)
+    args = (mpc, x0, in_slab, None, [0.9], [0.0])
+    assert optimise_trajectory(*args, u_init=U, max_iter=0).status != "optimal"
+    rep = repair_first_inputs(*args, U)
+    assert rep is not None and rep.status == "optimal" and rep.info["repaired_inputs"] == 1
+    assert rep.u_bar[0, 0] <= -0.2 + 1e-9 and np.all(rep.u_bar[1:] >= 0.0 - 1e-9)
+    assert np.all(rep.x_bar[1:, 0] <= 0.95 + 1e-9)
+
+
 def _certified_steps(tracker, s, steps, rng, check=None):
     """Track s from its start for ``steps`` steps with |w| <= eps; each step's ``certified``
     (``check(k, NN(x, u), info)`` after step k - 1)."""
@@ -316,6 +341,10 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
             self.calls.append((kind, sample))
             return self.results[kind]
 
+        def repair(self, x0, u_init, horizon=None):
+            self.calls.append(("repair", False))
+            return self.results.get("repair")
+
     U = np.zeros((5, 1))
     for warm, cold, kept, calls in [
             (sol("optimal", 9.0), sol("optimal", 1.0), "warm", [("warm", False)]),
@@ -325,11 +354,14 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
         tracker = Scripted(warm, cold)
         assert tracker.reoptimise(np.zeros(2), U) is tracker.results[kept]
         assert tracker.calls == calls
-    # inside the tube the warm start's own cells are re-solved first (one QP, no line search);
-    # the sequential QP and the cold start follow only where that is not certified
-    for qp, kept, calls in [(sol("optimal", 9.0), "qp", [("qp", False)]),
-                            (sol("uncertified", 2.0), "warm", [("qp", False), ("warm", False)])]:
+    # inside the tube the warm start's own cells are re-solved first (one QP, no line search),
+    # then its first inputs repaired; the sequential QP and the cold start follow only where
+    # neither is certified
+    for qp, repair, kept, calls in [
+            (sol("optimal", 9.0), None, "qp", [("qp", False)]),
+            (sol("uncertified", 2.0), sol("optimal", 4.0), "repair", [("qp", False), ("repair", False)]),
+            (sol("uncertified", 2.0), None, "warm", [("qp", False), ("repair", False), ("warm", False)])]:
         tracker = Scripted(sol("optimal", 9.0), sol("optimal", 1.0))
-        tracker.results["qp"] = qp
+        tracker.results.update(qp=qp, repair=repair)
         assert tracker.reoptimise(np.zeros(2), U, in_tube=True) is tracker.results[kept]
         assert tracker.calls == calls

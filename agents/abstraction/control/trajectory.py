@@ -64,7 +64,8 @@ from .status import Status
 from .tube import Terminal, mode_key
 from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "sampled_starts",
+__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "repair_first_inputs",
+           "sampled_starts",
            "optimise_multistart", "TrajectoryTracker"]
 
 
@@ -116,11 +117,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     N = mpc.N if horizon is None else int(horizon)
     x0 = np.asarray(x0, float)
     x_ref, u_ref = mpc._refs(x_ref, u_ref)
-    U = np.tile(u_ref, (N, 1)) if u_init is None or not len(u_init) else \
-        np.asarray(u_init, float).reshape(-1, mpc.m)
-    if len(U) < N:
-        U = np.vstack([U, np.tile(U[-1], (N - len(U), 1))])
-    U = np.clip(U[:N], mpc.u_low, mpc.u_high)
+    U = _initial_inputs(mpc, u_init, N, u_ref)
     J, modes, X, bad = rollout_cost(mpc, x0, U, locate, allowed, x_ref, u_ref, terminal)
     if modes is None:
         return MPCSolution(Status.INFEASIBLE, None, None, [], N, qp_status="no allowed mode at x0",
@@ -167,6 +164,47 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     final.info.update(iterations=len(steps), rollout_cost=J, rollout_costs=costs, line_search=steps)
     final.solve_time = time.perf_counter() - t_start
     return final
+
+
+def _initial_inputs(mpc: TubeMPC, u_init, N: int, u_ref) -> np.ndarray:
+    """``u_init`` as N inputs in the nominal input box (padded with its last input; None or
+    empty: u_ref held)."""
+    U = np.tile(u_ref, (N, 1)) if u_init is None or not len(u_init) else \
+        np.asarray(u_init, float).reshape(-1, mpc.m)
+    if len(U) < N:
+        U = np.vstack([U, np.tile(U[-1], (N - len(U), 1))])
+    return np.clip(U[:N], mpc.u_low, mpc.u_high)
+
+
+def repair_first_inputs(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, u_init,
+                        terminal: Terminal | None = None,
+                        horizon: int | None = None) -> MPCSolution | None:
+    """A certified trajectory from x0 near the warm start ``u_init`` whose own cells admit none
+    (the measured state is a little off its nominal, e.g. beyond a tightened wall the nominal ran
+    along, and the first cells are slivers that leave no input to come back): the QP over the
+    warm start's modes without cell rows (domain, input box and guards tightened, as in the line
+    search) says which input corrects it now; its first j inputs (j = 1, 2, 4, ... < horizon)
+    followed by the warm start's others, re-solved over the cells of their rollout
+    (``optimise_trajectory`` with no line search).  The first OPTIMAL one, else None.  (On
+    parking's trajectory, which runs along the tightened speed wall, j = 1 repairs some warm
+    starts and j = 16 others.)"""
+    N = mpc.N if horizon is None else int(horizon)
+    x_ref, u_ref = mpc._refs(x_ref, u_ref)
+    U = _initial_inputs(mpc, u_init, N, u_ref)
+    modes, _ = mpc.rollout_modes(np.asarray(x0, float), U, locate, allowed)
+    if modes is None:
+        return None
+    s = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
+                  terminal_soft=terminal is not None)
+    if not s.ok:
+        return None
+    for j in 2 ** np.arange(max(N - 1, 1).bit_length()):
+        cand = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal,
+                                   u_init=np.vstack([s.u_bar[:j], U[j:]]), horizon=N, max_iter=0)
+        if cand.status == Status.OPTIMAL:
+            cand.info["repaired_inputs"] = int(j)
+            return cand
+    return None
 
 
 def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref, terminal=None) -> np.ndarray:
@@ -303,15 +341,19 @@ class TrajectoryTracker:
         """The trajectory from x0 warm-started with ``u_init``.  With ``in_tube`` (x0 within the
         tube of the nominal the warm start continues: the one-step tube's routine re-solve)
         first the modes of its rollout re-solved by one QP, every step in its cell
-        (``optimise_trajectory`` with no line search: the tube-MPC over the warm start's cells).
-        Where that is not certified (OPTIMAL), or x0 left the tube, the sequential QP from the
+        (``optimise_trajectory`` with no line search: the tube-MPC over the warm start's cells),
+        then its first inputs repaired (``repair_first_inputs``).  Where neither is certified
+        (OPTIMAL), or x0 left the tube, the sequential QP from the
         warm start; where that is not certified either, also a cold start -- u_ref held, as the
         offline trajectory started, and the sampled starts (``optimise``) -- the best of them by
         ``_rank``: a warm start from another state can lead the local optimisation astray (a
         mountain car started 0.06 further up its valley, where the offline inputs rock it at the
         wrong times)."""
-        new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0) \
-            if in_tube else None
+        new = None
+        if in_tube:
+            new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0)
+            if new.status != Status.OPTIMAL:
+                new = self.repair(x0, u_init, horizon) or new
         if new is None or new.status != Status.OPTIMAL:
             new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
         if new.status != Status.OPTIMAL:
@@ -319,6 +361,11 @@ class TrajectoryTracker:
             if _rank(cold) < _rank(new):
                 new = cold
         return new
+
+    def repair(self, x0, u_init, horizon=None) -> MPCSolution | None:
+        """``repair_first_inputs`` of the warm start ``u_init`` from x0."""
+        return repair_first_inputs(self.mpc, x0, self.locate, self.allowed, self.x_ref,
+                                   self.u_ref, u_init, self.terminal, horizon)
 
     def _next_in_tube(self, x, u, s: MPCSolution, k: int) -> bool:
         """The one-step certificate of a tracked step (class docstring): NN(x, u) + W inside the
