@@ -40,6 +40,7 @@ class EpisodeRecord:
     states: np.ndarray = field(repr=False, default=None)
     actions: np.ndarray = field(repr=False, default=None)
     agent_log: list = field(repr=False, default_factory=list)
+    start_ms: float | None = None      # the agent's start_episode (planning before step 1), if any
 
     def summary(self) -> dict:
         """JSON-able summary (no trajectories)."""
@@ -60,6 +61,7 @@ class EpisodeRecord:
             "control_effort": self.control_effort,
             "return": self.episode_return,
             "controller_ms_median": float(np.median(self.controller_ms)) if self.controller_ms else None,
+            "start_ms": self.start_ms,
             # the agent's per-step certification (abstraction agent; None for the RL baselines)
             "certified_step_rate": float(np.mean([bool(s["certified"]) for s in self.agent_log]))
             if self.agent_log and all("certified" in s for s in self.agent_log) else None,
@@ -91,6 +93,9 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
         raise ValueError(f"unknown success_kind {success_kind!r}")
     options = None if initial_state is None else {"state": np.asarray(initial_state, dtype=float)}
     obs, info = env.reset(seed=seed, options=options)
+    # an agent that plans before its first step (AbstractionAgent.start_episode) does it here,
+    # with the system at rest in its initial state: that time is no control step's
+    start_ms = agent.start_episode(obs) if hasattr(agent, "start_episode") else None
     dt = float(env.unwrapped.task.dt)
     states, actions, ms = [np.asarray(info.get("state", obs), dtype=float)], [], []
     reached = violation = False
@@ -137,4 +142,5 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
         violation_steps=violation_steps, violation_kinds=kinds, steps=steps,
         first_violation_step=first_violation_step,
         time_to_target_s=time_to_target, control_effort=effort, episode_return=ret,
-        controller_ms=ms, states=np.array(states), actions=np.array(actions), agent_log=log)
+        controller_ms=ms, states=np.array(states), actions=np.array(actions), agent_log=log,
+        start_ms=start_ms)

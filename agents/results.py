@@ -39,6 +39,15 @@ def _step_rates(logs):
     }
 
 
+def _start_times(episodes) -> dict:
+    """The planning before an episode's first step (``AbstractionAgent.start_episode``, with the
+    system at rest in its initial state), median and max over the episodes in ms; none where
+    the agent plans nothing then (it is then part of the first step)."""
+    ms = [e["start_ms"] for e in episodes if e.get("start_ms") is not None]
+    return {"episode_start_ms_median": float(np.median(ms)),
+            "episode_start_ms_max": float(np.max(ms))} if ms else {}
+
+
 def _errors(logs, transform=None):
     """Real minus nominal per step: x_k - x_bar_k, where x_bar_k is the nominal state the
     controller predicted for step k at step k-1 (before any re-initialisation; the first step of
@@ -127,7 +136,8 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
                     for name in ("exact", "bco", "bco_guided") for what in ("cost", "status")}},
         "timing": {**timing,
                    "control_step_ms_median": rates.get("control_step_ms_median"),
-                   "control_step_ms_p99": rates.get("control_step_ms_p99")},
+                   "control_step_ms_p99": rates.get("control_step_ms_p99"),
+                   **_start_times(eps)},
         "gain_sources": sorted({g["source"] for s in ok for g in s["gains"].values()}),
         "gains": _gain_report(ok),
         "diagnosis": {"certifiable_seeds": sum(bool(d.get("certifiable")) for d in diagnoses),
@@ -219,7 +229,8 @@ def _rates_rows(res):
     rows += [["gains (cells per source)", ", ".join(f"{k} {v}" for k, v in res["gains"]["count"].items())]]
     t = res["timing"]
     rows += [[k, t.get(k)] for k in ("data_s", "train_s", "partition_s", "plan_s", "gains_s",
-                                     "trajectory_s", "control_step_ms_median", "control_step_ms_p99")
+                                     "trajectory_s", "control_step_ms_median", "control_step_ms_p99",
+                                     "episode_start_ms_median", "episode_start_ms_max")
              if k in t]
     plan = res.get("plan") or {}
     for name, label in (("exact", "plan A* (cost; status)"), ("bco", "plan BCO Alg. 1 (cost; status)"),

@@ -140,6 +140,35 @@ def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(
     np.testing.assert_allclose(rec2.actions, rec.actions, atol=1e-9)
 
 
+def test_start_episode_plans_before_the_first_step_and_changes_no_action():
+    """start_episode(x0) optimises the trajectory from x0 before the first step; predict at x0
+    with episode_start then goes on from it (no second start), at another state it plans anew.
+    run_episode calls it and reports its time apart (start_ms); the actions are those of an
+    episode whose first step plans."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=60)
+    cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=30, planner="none")
+    agent = AbstractionAgent(env, cfg).learn(seed=0)
+    starts = []
+    start = agent._tracker.start
+    agent._tracker.start = lambda x0, *a, **k: starts.append(np.array(x0)) or start(x0, *a, **k)
+    x1 = np.asarray(env.unwrapped.task.initial_state, float) + np.array([0.05, 0.0])
+    assert agent.start_episode(x1) >= 0.0 and len(starts) == 1
+    agent.predict(x1, episode_start=True)
+    assert len(starts) == 1 and len(agent.episode_log()) == 1
+    agent.start_episode(x1)
+    agent.predict(x1 + 0.01, episode_start=True)       # not the prepared state: plans at the step
+    assert len(starts) == 3 and np.array_equal(starts[-1], x1 + 0.01)
+    rec = run_episode(env, agent, seed=3, initial_state=x1, success_kind="reach_and_hold")
+    assert rec.start_ms is not None and rec.summary()["start_ms"] == rec.start_ms
+    obs, _ = env.reset(seed=3, options={"state": x1})
+    actions = []
+    for t in range(rec.steps):          # the same episode, planned at its first step
+        a, _ = agent.predict(obs, episode_start=t == 0)
+        actions.append(a)
+        obs, *_ = env.step(a)
+    np.testing.assert_allclose(actions, rec.actions, atol=1e-12)
+
+
 def test_trajectory_restart_replaces_a_nominal_that_runs_out_outside_the_target():
     """trajectory_restart: a 20-step nominal ends short of the 45-degree target (the pendulum
     needs longer); with the restart a new trajectory is optimised from the state whenever the

@@ -111,6 +111,24 @@ def test_unreachable_plan_and_learning_errors_are_reported_as_failures_with_reas
     assert res["plan"]["cost"] == [1.0, None]       # a failed plan has no path cost
 
 
+def test_the_planning_before_an_episode_is_reported_apart_from_the_control_steps():
+    """Episodes with start_ms (the agent's start_episode): its median and max in the timing,
+    not in the control step's percentiles; no such entry where no episode has one."""
+    outs = [_seed_out(0, "reached", "ok", True), _seed_out(1, "reached", "ok", True)]
+    for out, ms in zip(outs, (400.0, 900.0)):
+        out["episodes"][0]["start_ms"] = ms
+        out["logs"] = [[{"solve_ms": 5.0, "in_tube": True, "model_valid": True, "saturated": False,
+                         "status": "optimal", "certified": True, "reinitialised": True}]]
+    res = evaluate.summarise("vehicle", outs, "quick")
+    t = res["timing"]
+    assert t["episode_start_ms_median"] == 650.0 and t["episode_start_ms_max"] == 900.0
+    assert t["control_step_ms_p99"] == 5.0
+    rows = dict((r[0], r[1]) for r in evaluate._rates_rows(res))
+    assert rows["episode_start_ms_max"] == 900.0
+    assert "episode_start_ms_max" not in evaluate.summarise(
+        "vehicle", [_seed_out(0, "reached", "ok", True)], "quick")["timing"]
+
+
 def test_failed_bco_is_reported_as_failed_not_as_a_cost():
     """planner="bco" whose Alg. 1 walk stalls: a failure with its reason, no cost, status shown in
     the table, though the exact plan reached."""

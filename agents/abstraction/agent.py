@@ -176,6 +176,7 @@ class AbstractionAgent:
         self._log: list = []
         self._controller = None
         self._tracker = None
+        self._prepared = None       # the state start_episode prepared an episode from
         self.trajectory = None
         self.seed = 0                   # learn's seed (seeds the sampled trajectory starts)
         self.route = None               # WaypointRoute, built with the controller
@@ -855,20 +856,13 @@ class AbstractionAgent:
         Pass ``episode_start=True`` at the first step of each episode (SB3's ``evaluate_policy``
         and ``agents.evaluation.run_episode`` do): it resets the nominal, the tube and the log.
         The policy is deterministic; ``deterministic`` is accepted for the signature."""
-        if self._controller is None:
-            raise ValueError("the agent has not learned yet: call learn(seed) or load(dir)")
-        x = np.asarray(obs, float).ravel()
-        if x.size != self.task.n_state or not np.all(np.isfinite(x)):
-            raise ValueError(f"observation must be a finite vector of length {self.task.n_state}, got {obs!r}")
+        x = self._state(obs)
         start_s = 0.0
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
-            self._controller.reset()
-            self._log = []
-            self.route.restart()
-            self.restarts = 0
-            if self._tracker is not None:   # its time counts in the first step's solve_ms
-                t0 = time.perf_counter()
-                self._start_trajectory(x)
+            prepared, self._prepared = self._prepared, None
+            if self._log or prepared is None or not np.array_equal(prepared, x):
+                t0 = time.perf_counter()    # its time counts in the first step's solve_ms
+                self._reset_episode(x)
                 start_s = time.perf_counter() - t0
         restarted = bool(self._log) and self._restart_trajectory(x)   # not right after a start
         if restarted:                       # its time counts in this step's solve_ms
@@ -900,6 +894,39 @@ class AbstractionAgent:
             "nominal": "mpc" if out is None else "trajectory", "restarted": restarted,
         })
         return u.astype(self.env.action_space.dtype), state
+
+    def start_episode(self, obs) -> float:
+        """Prepare an episode that starts at state ``obs``, before its first step (the system at
+        rest there): reset the nominal, the tube and the log and, with ``tracking="trajectory"``,
+        optimise the trajectory from it (``_start_trajectory``).  Returns the time it took, in
+        ms.  The next ``predict`` at that state with ``episode_start`` goes on from it, so that
+        time is no control step's; without this call, ``predict`` does the same at the
+        episode's first step and counts it in that step's ``solve_ms``
+        (``agents.evaluation.run_episode`` calls it and reports the time apart)."""
+        x = self._state(obs)
+        t0 = time.perf_counter()
+        self._reset_episode(x)
+        self._prepared = x.copy()
+        return 1e3 * (time.perf_counter() - t0)
+
+    def _state(self, obs) -> np.ndarray:
+        """The observation as the state vector, checked (finite, of the task's dimension)."""
+        if self._controller is None:
+            raise ValueError("the agent has not learned yet: call learn(seed) or load(dir)")
+        x = np.asarray(obs, float).ravel()
+        if x.size != self.task.n_state or not np.all(np.isfinite(x)):
+            raise ValueError(f"observation must be a finite vector of length {self.task.n_state}, got {obs!r}")
+        return x
+
+    def _reset_episode(self, x) -> None:
+        """A new episode from x: the nominal, the tube, the log, the route and, with
+        ``tracking="trajectory"``, the trajectory tracked from x."""
+        self._controller.reset()
+        self._log = []
+        self.route.restart()
+        self.restarts = 0
+        if self._tracker is not None:
+            self._start_trajectory(x)
 
     def _restart_trajectory(self, x) -> bool:
         """Whether to optimise a new trajectory from x (``trajectory_restart``): the current one
