@@ -16,7 +16,8 @@ from na_envs.base import build_task
 
 def test_vehicle_task_gets_the_plan_and_a_free_heading():
     cfg = preset("vehicle", "auto")
-    assert cfg.planning.planner == "exact" and cfg.control.tracking == "waypoints"
+    assert cfg.planning.planner == "exact" and cfg.control.tracking == "auto"
+    assert (cfg.trajectory.samples, cfg.trajectory.tube, cfg.trajectory.restart) == (500, "one_step", True)
     assert cfg.planning.slice == "input" and cfg.planning.heuristic == "geodesic"
     q = cfg.control.q_weights                           # the target box spans every heading
     assert q[0] == pytest.approx(1.0) and q[1] == pytest.approx(1.0) and q[2] < 0.02
@@ -103,7 +104,7 @@ def test_auto_rocks_a_mountain_car_up_its_hill():
     env = gymnasium.make("na_envs/MountainCar-v0")
     agent = AbstractionAgent(env, auto_config(env.unwrapped.task)).learn(seed=5)
     rec = agent.report["identification"]
-    assert not rec["target_tracking_on_model"]["reached"]
+    assert not rec["first_tracking_on_model"]["reached"]
     assert agent.config.control.tracking == "trajectory" and agent.trajectory.status == "optimal"
     for i, x0 in enumerate(initial_states(env, 2, seed=5)):
         r = run_episode(env, agent, seed=i, initial_state=x0, success_kind="reach")

@@ -69,8 +69,34 @@ def test_auto_tracking_keeps_the_target_where_the_mpc_reaches_it_on_the_model():
     cfg = _quick(preset("pendulum", "quick")).replace(tracking="auto", planner="none")
     agent = AbstractionAgent(env, cfg).learn(seed=0)
     rec = agent.report["identification"]
-    assert rec["target_tracking_on_model"]["reached"] and rec["tracking"] == "target"
+    assert rec["first_tracking_on_model"]["reached"] and rec["tracking"] == "target"
     assert agent.config.control.tracking == "target" and agent.trajectory is None
+
+
+@pytest.mark.parametrize("reached", [True, False])
+def test_auto_tracking_with_a_plan_pursues_it_where_it_reaches_on_the_model(monkeypatch, reached):
+    """With obstacles (a planner) the first choice of tracking="auto" is the plan's pursuit
+    ("waypoints"): kept where it reaches the target on the model, else a long nominal is tried
+    (from the configured sampled starts) and, where one is optimised, tracked."""
+    env = gymnasium.make("na_envs/Vehicle-v0")
+    cfg = preset("vehicle", "auto").replace(samples=800, hidden=(16,), train_options={"epochs": 200},
+                                            model={"grow_rounds": 0}, trajectory={"samples": 20})
+    assert cfg.control.tracking == "auto" and cfg.planning.planner == "exact"
+    monkeypatch.setattr(identify, "model_reaches",
+                        lambda agent, budget, *a, **k: (reached, 10 if reached else budget))
+    agent = AbstractionAgent(env, cfg).learn(seed=0)
+    rec = agent.report["identification"]
+    assert rec["first_tracking_on_model"]["tracking"] == "waypoints"
+    if reached:
+        assert rec["tracking"] == "waypoints" and agent.config.control.tracking == "waypoints"
+        assert agent.trajectory is None and "trajectory_horizons" not in rec
+    else:
+        assert rec["trajectory_horizons"]
+        if agent.trajectory is not None:
+            assert agent.config.control.tracking == "trajectory"
+            assert rec["tracking"] == f"trajectory ({agent.config.trajectory.horizon} steps)"
+        else:
+            assert rec["tracking"] == "waypoints (no long nominal found)"
 
 
 def test_auto_tracking_takes_a_long_nominal_where_the_mpc_cannot_pump_energy():
@@ -83,7 +109,7 @@ def test_auto_tracking_takes_a_long_nominal_where_the_mpc_cannot_pump_energy():
     assert cfg.control.tracking == "auto"
     agent = AbstractionAgent(env, cfg).learn(seed=0)
     rec = agent.report["identification"]
-    assert not rec["target_tracking_on_model"]["reached"]
+    assert not rec["first_tracking_on_model"]["reached"]
     tried = rec["trajectory_horizons"]
     assert [t["horizon"] for t in tried] == [50, 100, 200][:len(tried)]
     chosen = agent.config.trajectory.horizon
@@ -104,7 +130,7 @@ def test_auto_tracking_goes_back_to_the_target_where_no_long_nominal_is_optimise
                                             r"tracking MPC did not reach it in 400 steps"):
         agent = AbstractionAgent(env, _quick(preset("swingup", "auto"))).learn(seed=0)
     rec = agent.report["identification"]
-    assert not rec["target_tracking_on_model"]["reached"]
+    assert not rec["first_tracking_on_model"]["reached"]
     assert rec["trajectory_horizons"] and all(
         t["status"] == "infeasible" and not np.isfinite(t["end_distance"]) for t in rec["trajectory_horizons"])
     assert rec["tracking"] == "target (no long nominal found)"

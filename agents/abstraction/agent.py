@@ -47,9 +47,10 @@ with fewer steps left than the tracker re-optimises over (``horizon``), while th
 outside the target, is replaced by a new one optimised from the state (sampled starts included):
 the tube-MPC then takes over in the target only (parking: a car that has not made it into the
 spot when its 60 steps run out tries a new manoeuvre instead of the short-horizon MPC's).
-"auto" chooses between "target" and "trajectory" after learning (``agents.abstraction.identify``:
-target tracking where it reaches the target on the model, else a long nominal with its horizon
-found); ``learn`` replaces the config by the choice.
+"auto" chooses after learning (``agents.abstraction.identify``): the pursuit of the plan
+("waypoints", with a planner) or target tracking (without one) where that reaches the target on
+the model, else a long nominal with its horizon found; ``learn`` replaces the config by the
+choice.
 
 ``predict`` has stable-baselines3's signature, so SB3's ``evaluate_policy`` and our evaluation
 loop both run it. Per step it records the cell used for prediction, whether the real (x, u) lay in
@@ -140,9 +141,6 @@ class AbstractionAgent:
         if cfg.control.tracking not in ("waypoints", "target", "trajectory", "auto"):
             raise ValueError(f"unknown tracking {cfg.control.tracking!r}; expected 'waypoints', 'target', "
                              "'trajectory' or 'auto'")
-        if cfg.control.tracking == "auto" and cfg.planning.planner != "none":
-            raise ValueError("tracking='auto' chooses between 'target' and 'trajectory', which follow "
-                             f"no plan: it needs planner 'none', got {cfg.planning.planner!r}")
         if cfg.model.grow_rounds < 0:
             raise ValueError(f"model.grow_rounds must be >= 0, got {cfg.model.grow_rounds!r}")
         if cfg.planning.planner not in PLANNERS:
@@ -201,7 +199,7 @@ class AbstractionAgent:
             self._env_samples = 0
         auto = self.config.control.tracking == "auto"
         if auto:
-            self.config = self.config.replace(tracking="target")
+            self.config = self.config.replace(tracking=self._first_tracking())
         rounds = self.config.model.grow_rounds if data is None else 0
         record = {"models": []} if rounds or auto else None
         for r in range(rounds + 1):
@@ -269,16 +267,23 @@ class AbstractionAgent:
         self.report["warm_up"] = out
         return out
 
+    def _first_tracking(self) -> str:
+        """``tracking="auto"``'s first choice: the pursuit of the plan where there is a planner,
+        else target tracking."""
+        return "target" if self.config.planning.planner == "none" else "waypoints"
+
     def _choose_tracking(self, record: dict) -> None:
-        """``tracking="auto"`` (``identify``): keep target tracking where it reaches the target on
-        the model, else a long nominal, the shortest of ``identify.horizons`` ending in the
-        target (else the one ending nearest it, in the stage cost's Q-norm; where none is
-        optimised at all, target tracking again)."""
+        """``tracking="auto"`` (``identify``): keep the first choice (``_first_tracking``) where it
+        reaches the target on the model, else a long nominal, the shortest of
+        ``identify.horizons`` ending in the target (else the one ending nearest it, in the stage
+        cost's Q-norm; where none is optimised at all, the first choice again)."""
+        first = self._first_tracking()
         budget = identify.episode_budget(self.env)
         reached, steps = identify.model_reaches(self, budget)
-        record["target_tracking_on_model"] = {"reached": reached, "steps": steps, "budget": budget}
+        record["first_tracking_on_model"] = {"tracking": first, "reached": reached,
+                                             "steps": steps, "budget": budget}
         if reached:
-            record["tracking"] = "target"
+            record["tracking"] = first
             return
         tried = record["trajectory_horizons"] = []
         x0 = np.asarray(self.task.initial_state, float)
@@ -299,17 +304,17 @@ class AbstractionAgent:
             if ends:
                 break
         N, gap, s = best
-        if not np.isfinite(gap):        # no trajectory was optimised: back to target tracking
-            self.config = self.config.replace(tracking="target")
+        if not np.isfinite(gap):        # no trajectory was optimised: back to the first choice
+            self.config = self.config.replace(tracking=first)
             self._build_controller()
             self.trajectory = None
-            record["tracking"] = "target (no long nominal found)"
+            record["tracking"] = f"{first} (no long nominal found)"
             left = steps < budget
             warnings.warn(
-                f"{self.task.name}: no route to the target: on the model, the target-tracking MPC "
+                f"{self.task.name}: no route to the target: on the model, the {first}-tracking MPC "
                 + (f"left the domain at step {steps}" if left else f"did not reach it in {budget} steps")
                 + f", and no long nominal of {[t['horizon'] for t in tried]} steps was optimised; "
-                "the agent tracks the target anyway, and the episodes will probably fail",
+                f"the agent tracks with {first!r} anyway, and the episodes will probably fail",
                 RuntimeWarning, stacklevel=3)
         else:
             if N != self.config.trajectory.horizon:

@@ -14,11 +14,15 @@ rules:
   largest weight of 1 and at least 0.01), so a coordinate the target leaves free (a heading)
   weighs least, a narrow one most. R and the minimax game's weights are the MPC's, as in
   ``ControlConfig``.
-* **Tracking.** With obstacles: the exact planner (A* over the input slice with the geodesic
-  heuristic) and the pursuit point along its free regions (``tracking="waypoints"``). Without:
-  no cell path; the tube-MPC tracks the target where, run on the model, it reaches it within
-  the episode's steps, else one long optimised nominal with its horizon found
-  (``tracking="auto"``, ``agents.abstraction.identify``: energy pumping).
+* **Tracking** (``tracking="auto"``, ``agents.abstraction.identify``). With obstacles: the exact
+  planner (A* over the input slice with the geodesic heuristic) and the pursuit point along its
+  free regions where, run on the model, that reaches the target within the episode's steps.
+  Without obstacles: no cell path; the tube-MPC tracks the target where it reaches it on the
+  model. Else, either way, one long optimised nominal with its horizon found (energy pumping; a
+  car that must back into a spot), from ``TRAJECTORY_SAMPLES`` sampled piecewise-constant starts
+  where there are obstacles (the wide arc into a parking spot is no local improvement of the
+  direct approach), re-solved every step with the one-step tube and replaced by a new one when
+  it runs out outside the target (``trajectory.tube="one_step"``, ``trajectory.restart``).
 * **Identification.** Where eps exceeds the one-step input authority in every actuated
   dimension, the model is learned again with twice the samples and neurons, up to twice
   (``model.grow_rounds``).
@@ -36,9 +40,9 @@ rules:
   see the cart drift while the pole is held, unless the terminal cost prices it (dm_control
   ``cartpole`` ``balance``: 0/2 held with 10 x Q, 2/2 with the LQR cost-to-go).
 
-What the rules cannot see, and a tuned preset adds: a long optimised nominal where there are
-obstacles too (parking's sampled-start trajectory that backs into the spot), and the sound
-multi-step tube (the vehicle's ``tighten="tube"``).
+What the rules cannot see, and a tuned preset adds: the sound multi-step tube (the vehicle's
+``tighten="tube"``), and a long nominal where the plan's pursuit reaches the target on the model
+but not on the real system.
 """
 from __future__ import annotations
 
@@ -54,6 +58,8 @@ NEURONS_PER_DIM, NEURONS_MIN, NEURONS_MAX = 8, 16, 64
 MIN_WEIGHT = 0.01
 #: identification rounds that grow the model (agents.abstraction.identify)
 GROW_ROUNDS = 2
+#: sampled starts of a long nominal among obstacles (the tuned parking preset's)
+TRAJECTORY_SAMPLES = 500
 
 
 def auto_choices(task) -> dict:
@@ -80,12 +86,15 @@ def auto_choices(task) -> dict:
         "target": {"value": "delta", "rule": "the increment x+ - x"},
         "q_weights": {"value": q, "rule": f"(range / target width)^2 per coordinate, the largest "
                                           f"1, at least {MIN_WEIGHT}"},
-        "tracking": {"value": "waypoints" if obstacles else "auto",
+        "tracking": {"value": "auto",
                      "rule": f"{len(task.obstacles)} obstacle(s): " + (
                          "the pursuit point along the exact plan" if obstacles
-                         else "no cell path; the tube-MPC tracks the target where it reaches it "
-                              "on the model, else one long optimised nominal, its horizon found "
-                              "(agents.abstraction.identify)")},
+                         else "no cell path; the tube-MPC tracks the target") + (
+                         " where it reaches the target on the model, else one long optimised "
+                         "nominal, its horizon found (agents.abstraction.identify)") + (
+                         f", from {TRAJECTORY_SAMPLES} sampled starts, re-solved every step with "
+                         "the one-step tube, a new one where it runs out outside the target"
+                         if obstacles else "")},
         "grow_rounds": {"value": GROW_ROUNDS,
                         "rule": f"up to {GROW_ROUNDS} times twice the samples and neurons while "
                                 "eps exceeds the one-step input authority in every actuated "
@@ -112,7 +121,9 @@ def auto_config(task, **overrides) -> AgentConfig:
         tube="one_step", terminal_cost="lqr", guard_obstacles=True,
         model={"grow_rounds": c["grow_rounds"]["value"]})
     if c["planner"]["value"] == "exact":
-        config = config.replace(planning={"slice": "input", "heuristic": "geodesic"})
+        config = config.replace(planning={"slice": "input", "heuristic": "geodesic"},
+                                trajectory={"samples": TRAJECTORY_SAMPLES, "tube": "one_step",
+                                            "restart": True})
     return config.replace(**overrides)
 
 

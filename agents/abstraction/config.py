@@ -116,8 +116,9 @@ class ControlConfig:
     gamma: float | None = None          # None: 1.5 x the smallest feasible (robust_gain)
     tracking: str = "waypoints"         # "waypoints" along the plan's free regions | "target" |
                                         # "trajectory" (agents.abstraction.control.trajectory) |
-                                        # "auto": "target" where it reaches the target on the
-                                        # model, else "trajectory" with its horizon found
+                                        # "auto": "waypoints" (with a planner) or "target"
+                                        # where it reaches the target on the model, else
+                                        # "trajectory" with its horizon found
                                         # (agents.abstraction.identify)
     mode_iterations: int = 5            # most QPs of the mode-sequence iteration per step
                                         # (control/tube_mpc.py, solve_sequence; 3 is faster, but
