@@ -44,8 +44,9 @@ than the offline trajectory, warm-started with its inputs).  With
 ``tube="one_step"`` (its margin holds for one step only) it is re-solved at every step, as
 the receding-horizon controller re-solves: while the measured state is in the tube, first by one
 QP over the cells of the warm start's rollout (the tube-MPC on those cells, every step in its
-cell: a certified re-solve costs one QP instead of the line search's QPs and rollouts), the
-sequential QP only where that is not certified.  With fewer than ``min_horizon`` steps left it is no
+cell: a certified re-solve costs one QP instead of the line search's QPs and rollouts), then
+with the warm start's first inputs repaired where its own cells admit none
+(``repair_first_inputs``), the sequential QP only where neither is certified.  With fewer than ``min_horizon`` steps left it is no
 longer re-optimised; when it is used up, ``step`` returns None and the agent's receding-horizon
 controller takes over (catch and hold the target) -- or, with the agent's
 ``trajectory_restart``, a new trajectory is started before that while outside the target.
@@ -64,9 +65,8 @@ from .status import Status
 from .tube import Terminal, mode_key
 from .tube_mpc import MPCSolution, TubeMPC
 
-__all__ = ["rollout_cost", "rollout_costs", "optimise_trajectory", "repair_first_inputs",
-           "sampled_starts",
-           "optimise_multistart", "TrajectoryTracker"]
+__all__ = ["rollout_objective", "rollout_cost", "rollout_costs", "optimise_trajectory",
+           "repair_first_inputs", "sampled_starts", "optimise_multistart", "TrajectoryTracker"]
 
 
 def rollout_objective(mpc: TubeMPC, X, U, replaced, x_ref, u_ref, terminal=None):
