@@ -138,7 +138,7 @@ SMALL = ["--benchmark", "leg", "--preset", "quick", "--seeds", "1", "--episodes"
          "--agent", "abstraction,ppo", "--no-figures", "--env-kwargs", '{"max_episode_steps": 60}']
 WALL_CLOCK = {"timing", "solve_ms", "controller_ms_median", "control_step_ms_median",
               "control_step_ms_p99", "offline_s", "training_seconds", "eval_seconds", "total_s",
-              "seconds"}
+              "seconds", "start_ms"}
 
 
 def _no_clock(obj):
