@@ -207,10 +207,10 @@ def repair_first_inputs(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, u_init,
     return None
 
 
-def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref, terminal=None) -> np.ndarray:
-    """``rollout_cost``'s J of every input sequence in Us (S x N x m) at once, through ``batch``
-    (a ``cells.batch.BatchModel``: the patterns, maps and barrier flags of the cells without
-    building them); the same rules as ``rollout_modes``: a step in a barrier cell keeps the
+def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref) -> np.ndarray:
+    """``rollout_cost``'s J (no terminal set) of every input sequence in Us (S x N x m) at once,
+    through ``batch`` (a ``cells.batch.BatchModel``: the patterns, maps and barrier flags of the
+    cells without building them); the same rules as ``rollout_modes``: a step in a barrier cell keeps the
     previous step's mode (with ``guards``, for the rest of the horizon), is penalised, and at step
     0 makes J infinite.  Equal to ``rollout_cost`` up to the rounding of the maps."""
     Us = np.asarray(Us, float)
@@ -233,7 +233,7 @@ def rollout_costs(mpc: TubeMPC, x0, Us, batch, x_ref, u_ref, terminal=None) -> n
         prev = bits
         states.append(X)
         replaced[:, i] = swap
-    J, _ = rollout_objective(mpc, np.stack(states, axis=1), Us, replaced, x_ref, u_ref, terminal)
+    J, _ = rollout_objective(mpc, np.stack(states, axis=1), Us, replaced, x_ref, u_ref)
     J[dead] = np.inf
     return J
 
