@@ -93,6 +93,28 @@ def test_agent_save_load_gives_the_same_actions(pendulum_agent):
         np.testing.assert_allclose(a1, a2, atol=1e-9)
 
 
+def test_a_steps_time_is_the_whole_predict_call(pendulum_agent, monkeypatch):
+    """solve_ms is the wall time of the whole predict call, not only its QP: work after the
+    controller's solve (here the model-validity check, made to take 5 s on a fake clock) counts."""
+    import agents.abstraction.agent as agent_module
+
+    env, agent, _ = pendulum_agent
+    clock = [0.0]
+
+    class FakeTime:
+        @staticmethod
+        def perf_counter():
+            clock[0] += 1e-6
+            return clock[0]
+
+    monkeypatch.setattr(agent_module, "time", FakeTime)
+    in_cell = agent._in_cell
+    monkeypatch.setattr(agent, "_in_cell", lambda *a: clock.__setitem__(0, clock[0] + 5.0) or in_cell(*a))
+    obs, _ = env.reset(seed=0)
+    agent.predict(obs, episode_start=True)
+    assert agent.episode_log()[-1]["solve_ms"] >= 5000.0
+
+
 def test_untrained_agent_says_so():
     env = gymnasium.make("na_envs/InvertedPendulum-v0")
     with pytest.raises(ValueError, match="learn"):

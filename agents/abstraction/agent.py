@@ -92,6 +92,7 @@ from .planning.plan import Plan
 from .planning.route import WaypointRoute
 from .planning.search import shortest_path
 from .control.trajectory import TrajectoryTracker
+from .threads import one_blas_thread
 from .control.tube_mpc import MPCSolution, TubeMPC
 
 PLANNERS = ("exact", "bco", "bco_guided", "none")
@@ -184,6 +185,7 @@ class AbstractionAgent:
         self._env_samples = 0           # the system's transitions used offline (report["env_samples"])
 
     # ------------------------------------------------------------------ offline
+    @one_blas_thread
     def learn(self, seed: int = 0, progress: bool = False, data=None,
               data_source: str | None = None) -> "AbstractionAgent":
         """Run the offline pipeline (module docstring, steps 1-6) for ``seed``; with ``data``
@@ -855,26 +857,25 @@ class AbstractionAgent:
     def _allowed(self, cell) -> bool:
         return not self.labels.is_barrier(cell)
 
+    @one_blas_thread
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         """One control action for observation ``obs`` (SB3 signature; ``state`` is passed through).
 
         Pass ``episode_start=True`` at the first step of each episode (SB3's ``evaluate_policy``
         and ``agents.evaluation.run_episode`` do): it resets the nominal, the tube and the log.
-        The policy is deterministic; ``deterministic`` is accepted for the signature."""
+        The policy is deterministic; ``deterministic`` is accepted for the signature.
+        The step's log entry has its wall time, this whole call, as ``solve_ms`` (an episode
+        start not prepared by ``start_episode`` and a trajectory restart included)."""
+        t_call = time.perf_counter()
         x = self._state(obs)
-        start_s = 0.0
         if not self._log or (episode_start is not None and bool(np.any(episode_start))):
             prepared, self._prepared = self._prepared, None
             if self._log or prepared is None or not np.array_equal(prepared, x):
-                t0 = time.perf_counter()    # its time counts in the first step's solve_ms
                 self._reset_episode(x)
-                start_s = time.perf_counter() - t0
         restarted = bool(self._log) and self._restart_trajectory(x)   # not right after a start
-        if restarted:                       # its time counts in this step's solve_ms
-            t0 = time.perf_counter()
+        if restarted:
             self._tracker.start(x)
             self.restarts += 1
-            start_s += time.perf_counter() - t0
         out = None if self._tracker is None else self._tracker.step(x)
         if out is not None:         # along the optimised trajectory (tracking="trajectory")
             u, info = out
@@ -895,11 +896,13 @@ class AbstractionAgent:
             "status": info.status, "certified": bool(info.certified), "saturated": info.saturated,
             "reinitialised": info.reinitialised,
             "x": x.tolist(), "u": u.tolist(), "in_tube": in_tube, "x_pred": x_pred, "x_ref": np.asarray(x_ref).tolist(),
-            "solve_ms": 1e3 * (info.solve_time + start_s),
             "nominal": "mpc" if out is None else "trajectory", "restarted": restarted,
         })
-        return u.astype(self.env.action_space.dtype), state
+        action = u.astype(self.env.action_space.dtype)
+        self._log[-1]["solve_ms"] = 1e3 * (time.perf_counter() - t_call)
+        return action, state
 
+    @one_blas_thread
     def start_episode(self, obs) -> float:
         """Prepare an episode that starts at state ``obs``, before its first step (the system at
         rest there): reset the nominal, the tube and the log and, with ``tracking="trajectory"``,
