@@ -389,3 +389,20 @@ def test_model_validity_ignores_region_faces_and_catches_neuron_facets(pendulum_
             assert not agent._in_cell(cell.key, z)
             checked.add("neuron")
     assert "neuron" in checked and ("region" in checked or not np.any(bits >= nn))
+
+
+def test_a_transcribed_seed_becomes_the_long_nominal_where_it_ends_in_the_target():
+    """_transcribed_nominal (tracking="auto"'s last try): a seed by direct transcription on the
+    network, re-optimised over the cells, is kept where it ends in the target; the agent then
+    tracks it with that horizon, and the record says which guess and tube gave it."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=200)
+    agent = AbstractionAgent(env, preset("pendulum", "quick", planner="none")).learn(seed=0)
+    record = {}
+    out = agent._transcribed_nominal(np.asarray(agent.task.initial_state, float), record)
+    assert out is not None
+    N, gap, s, tube = out
+    assert s.ok and agent.task.target.contains(s.x_bar[-1]) and np.isfinite(gap)
+    last = record["transcription"][-1]
+    assert last["horizon"] == N and last["converged"] and last["refined"][-1]["ends_in_target"]
+    assert last["refined"][-1]["tube"] == tube
+    assert agent.config.control.tracking == "trajectory" and agent.config.trajectory.horizon == N

@@ -269,6 +269,51 @@ class AbstractionAgent:
         self.report["warm_up"] = out
         return out
 
+    def _transcribed_nominal(self, x0, record: dict):
+        """``_choose_tracking``'s last try where no long nominal from u_ref held ends in the
+        target: for each of ``identify.horizons``, shortest first, a seed by direct
+        transcription on the network (``control.transcription``), re-optimised by the tracker
+        over its cells with the configured tube and, where that tube is stage-wise and no
+        re-optimised seed ends in the target with it, with the one-step tube (the stage-wise
+        tube can outgrow the domain over a long horizon: a cart whose position the cells' gains
+        do not hold). Returns (N, gap, solution, tube) of the first that ends in the target, or
+        None; each try is in ``record["transcription"]``."""
+        from .control.transcription import transcribe
+
+        task, tries = self.task, record.setdefault("transcription", [])
+        budget = identify.episode_budget(self.env)
+        tubes = [self.config.trajectory.tube] + \
+            (["one_step"] if self.config.trajectory.tube == "stagewise" else [])
+        for N in identify.horizons(budget, self.config.control.horizon):
+            self.config = self.config.replace(tracking="trajectory",
+                                              trajectory={"horizon": N, "tube": tubes[0]})
+            self._build_controller()
+            mpc = self._tracker.mpc
+            for seed in transcribe(self.network, x0, N, task.state_low, task.state_high,
+                                   task.target.low, task.target.high, mpc.u_low, mpc.u_high,
+                                   self.u_ref, margin=self.epsilon):
+                entry = {"horizon": N, **seed.summary(), "refined": []}
+                tries.append(entry)
+                if seed.inputs is None:
+                    continue
+                for tube in tubes:
+                    if tube != self.config.trajectory.tube:
+                        self.config = self.config.replace(trajectory={"tube": tube})
+                        self._build_controller()
+                    t = time.perf_counter()
+                    s = self._tracker.optimise(x0, u_init=seed.inputs, sample=False)
+                    ends = bool(s.ok and s.x_bar is not None and task.target.contains(s.x_bar[-1]))
+                    entry["refined"].append({"tube": tube, "status": str(s.status),
+                                             "ends_in_target": ends,
+                                             "seconds": time.perf_counter() - t})
+                    if ends:
+                        end = s.x_bar[-1] - self.x_goal
+                        return N, float(np.sqrt(end @ self.Q @ end)), s, tube
+                if self.config.trajectory.tube != tubes[0]:
+                    self.config = self.config.replace(trajectory={"tube": tubes[0]})
+                    self._build_controller()
+        return None
+
     def _first_tracking(self) -> str:
         """``tracking="auto"``'s first choice: the pursuit of the plan where there is a planner,
         else target tracking."""
@@ -277,8 +322,10 @@ class AbstractionAgent:
     def _choose_tracking(self, record: dict) -> None:
         """``tracking="auto"`` (``identify``): keep the first choice (``_first_tracking``) where it
         reaches the target on the model, else a long nominal, the shortest of
-        ``identify.horizons`` ending in the target (else the one ending nearest it, in the stage
-        cost's Q-norm; where none is optimised at all, the first choice again)."""
+        ``identify.horizons`` ending in the target; where none does and the task has no
+        obstacles, the first whose seed by direct transcription ends in the target once
+        re-optimised (``_transcribed_nominal``); else the one ending nearest it, in the stage
+        cost's Q-norm; where none is optimised at all, the first choice again."""
         first = self._first_tracking()
         budget = identify.episode_budget(self.env)
         reached, steps = identify.model_reaches(self, budget)
@@ -289,6 +336,7 @@ class AbstractionAgent:
             return
         tried = record["trajectory_horizons"] = []
         x0 = np.asarray(self.task.initial_state, float)
+        tube0 = self.config.trajectory.tube
         best = None
         for N in identify.horizons(budget, self.config.control.horizon):
             self.config = self.config.replace(tracking="trajectory", trajectory={"horizon": N})
@@ -302,10 +350,12 @@ class AbstractionAgent:
             tried.append({"horizon": N, "status": str(s.status), "ends_in_target": ends,
                           "end_distance": gap, "seconds": time.perf_counter() - t})
             if best is None or ends or gap < best[1]:
-                best = (N, gap, s)
+                best = (N, gap, s, tube0)
             if ends:
                 break
-        N, gap, s = best
+        if not tried[-1]["ends_in_target"] and not self.task.obstacles:
+            best = self._transcribed_nominal(x0, record) or best
+        N, gap, s, tube = best
         if not np.isfinite(gap):        # no trajectory was optimised: back to the first choice
             self.config = self.config.replace(tracking=first)
             self._build_controller()
@@ -319,11 +369,12 @@ class AbstractionAgent:
                 f"the agent tracks with {first!r} anyway, and the episodes will probably fail",
                 RuntimeWarning, stacklevel=3)
         else:
-            if N != self.config.trajectory.horizon:
-                self.config = self.config.replace(trajectory={"horizon": N})
+            if (N, tube) != (self.config.trajectory.horizon, self.config.trajectory.tube):
+                self.config = self.config.replace(trajectory={"horizon": N, "tube": tube})
                 self._build_controller()
             self.trajectory = s
-            record["tracking"] = f"trajectory ({N} steps)"
+            record["tracking"] = f"trajectory ({N} steps" + \
+                (f", {tube} tube)" if tube != tube0 else ")")
         self.report["trajectory"] = self._trajectory_summary()
         self.report["plan"] = self._plan_summary()
         self._report_diagnosis()
