@@ -27,8 +27,10 @@ dm_control ``[qpos, qvel]``); success is reaching the target and holding it to t
   target |x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1; start 0.1 rad at rest, then
   |x| <= 0.2, |angle| <= 0.1, speeds <= 0.1.
 * ``na_envs/CartpoleSwingup-v0`` -- dm_control ``cartpole`` ``swingup`` (1000 steps of 0.01 s;
-  the pole starts hanging, angle pi): domain |x| <= 1.5, angle in [-0.6, pi + 0.7] (swinging up
-  through decreasing angles, room to pump around pi), |x_dot| <= 4, |rate| <= 10; target as
+  the pole starts hanging, angle pi): domain |x| <= 1.5, angle in [-0.6, pi + 1.0] (swinging up
+  through decreasing angles, after one swing the other way: with pi + 0.7 the swing-up exists,
+  but only with the pole on that wall, none with 2 % of each range to spare at 90 % of the
+  force), |x_dot| <= 4, |rate| <= 10; target as
   balance's (|x| <= 0.5, |angle| <= 0.1, |x_dot| <= 1, |rate| <= 1); start hanging at rest at
   x = 0, then |x| <= 0.2, angle within 0.1 of pi, at rest. A non-monotone route: the force
   (at most about 1 g on the cart) must pump energy.
@@ -84,7 +86,7 @@ TASKS = {
         initial_box=([-0.2, -0.1, -0.1, -0.1], [0.2, 0.1, 0.1, 0.1]),
         state_names=("x", "angle", "x_dot", "angle_dot"), action_names=("force",)),
     "CartpoleSwingup": dict(
-        state_low=[-1.5, -0.6, -4.0, -10.0], state_high=[1.5, np.pi + 0.7, 4.0, 10.0],
+        state_low=[-1.5, -0.6, -4.0, -10.0], state_high=[1.5, np.pi + 1.0, 4.0, 10.0],
         target=([-0.5, -0.1, -1.0, -1.0], [0.5, 0.1, 1.0, 1.0]),
         initial_state=[0.0, np.pi, 0.0, 0.0],
         initial_box=([-0.2, np.pi - 0.1, 0.0, 0.0], [0.2, np.pi + 0.1, 0.0, 0.0]),

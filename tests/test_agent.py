@@ -400,9 +400,9 @@ def test_a_transcribed_seed_becomes_the_long_nominal_where_it_ends_in_the_target
     record = {}
     out = agent._transcribed_nominal(np.asarray(agent.task.initial_state, float), record)
     assert out is not None
-    N, gap, s, tube = out
+    N, gap, s, settings = out
     assert s.ok and agent.task.target.contains(s.x_bar[-1]) and np.isfinite(gap)
     last = record["transcription"][-1]
     assert last["horizon"] == N and last["converged"] and last["refined"][-1]["ends_in_target"]
-    assert last["refined"][-1]["tube"] == tube
+    assert last["refined"][-1]["tube"] == settings["tube"]
     assert agent.config.control.tracking == "trajectory" and agent.config.trajectory.horizon == N

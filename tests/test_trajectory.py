@@ -365,3 +365,74 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
         tracker.results.update(qp=qp, repair=repair)
         assert tracker.reoptimise(np.zeros(2), U, in_tube=True) is tracker.results[kept]
         assert tracker.calls == calls
+
+
+def test_inside_the_tube_a_re_solve_that_gives_up_the_route_is_not_kept():
+    """route_cost (the current nominal's remaining J): inside the tube a repaired or
+    re-optimised candidate costing over ROUTE_COST_FACTOR times it is not kept; where every
+    candidate does, reoptimise's result is not ok, so the tracker goes on along its nominal.
+    The QP over the warm start's own cells is kept whatever it costs."""
+    from agents.abstraction.control.status import Status
+    from agents.abstraction.control.trajectory import ROUTE_COST_FACTOR
+    from agents.abstraction.control.tube_mpc import MPCSolution
+
+    def sol(status, cost):      # the rollout cost rides in the inputs (Scripted._rollout_cost)
+        return MPCSolution(Status(status), None, np.full((5, 1), cost), [], 5,
+                           info={"rollout_cost": cost})
+
+    class Scripted(TrajectoryTracker):
+        def __init__(self, results):
+            super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0])
+            self.results = results
+
+        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None):
+            return self.results["cold" if u_init is None else "qp" if max_iter == 0 else "warm"]
+
+        def repair(self, x0, u_init, horizon=None):
+            return self.results["repair"]
+
+        def _rollout_cost(self, x0, U):
+            return float(U[0, 0])
+
+    U, route = np.zeros((5, 1)), 10.0
+    high = ROUTE_COST_FACTOR * route + 1.0
+    cases = [  # (qp, repair, warm, cold) -> kept
+        ((sol("optimal", 1e3), sol("optimal", 5.0), sol("optimal", 5.0), sol("optimal", 5.0)), "qp"),
+        ((sol("uncertified", 5.0), sol("optimal", 15.0), sol("optimal", 5.0), sol("optimal", 5.0)), "repair"),
+        ((sol("uncertified", 5.0), sol("optimal", high), sol("optimal", 5.0), sol("optimal", 5.0)), "warm"),
+        ((sol("uncertified", 5.0), sol("optimal", high), sol("uncertified", high), sol("optimal", high)), None)]
+    for (qp, repair, warm, cold), kept in cases:
+        tracker = Scripted(dict(qp=qp, repair=repair, warm=warm, cold=cold))
+        out = tracker.reoptimise(np.zeros(2), U, in_tube=True, route_cost=route)
+        if kept is None:
+            assert not out.ok
+        else:
+            assert out is tracker.results[kept]
+    # outside the tube the route cost does not apply
+    tracker = Scripted(dict(qp=None, repair=None, warm=sol("optimal", high), cold=None))
+    assert tracker.reoptimise(np.zeros(2), U, route_cost=route) is tracker.results["warm"]
+
+
+def test_a_re_solve_is_warm_started_with_the_shifted_candidate_under_feedback(swing):
+    """The warm start of a one-step re-solve at step k is the nominal's inputs with the error
+    feedback, rolled out on the model from the measured x (u_j = sat(u_bar_j - K_j (x_j -
+    x_bar_j))): on the nominal it is the nominal's own inputs; off it, its first input is the
+    feedback law's, and step() passes it to reoptimise."""
+    mpc, s = swing
+    tracker = TrajectoryTracker(mpc, locate, None, GOAL, [0.0], [-0.9], [0.9], predict=step)
+    k = 10
+    np.testing.assert_allclose(tracker.shifted_inputs(s.x_bar[k], s, k), s.u_bar[k:], atol=1e-9)
+    x = s.x_bar[k] + np.array([0.02, -0.05])
+    shifted = tracker.shifted_inputs(x, s, k)
+    K = mpc.gain(s.modes[k])
+    expected = np.clip(s.u_bar[k] - K @ (x - s.x_bar[k]), -0.9, 0.9)
+    np.testing.assert_allclose(shifted[0], expected, atol=1e-12)
+    assert shifted.shape == s.u_bar[k:].shape and not np.allclose(shifted, s.u_bar[k:])
+    one_step = TrajectoryTracker(make_mpc(tube="one_step"), locate, None, GOAL, [0.0], [-0.9],
+                                 [0.9], predict=step)
+    one_step.start(np.zeros(2), solution=s)
+    seen = []
+    one_step.reoptimise = lambda x0, u_init, **kw: seen.append(np.array(u_init)) or s
+    x0 = np.array([0.003, -0.004])
+    one_step.step(x0)
+    np.testing.assert_allclose(seen[0], one_step.shifted_inputs(x0, s, 0), atol=1e-12)

@@ -128,6 +128,11 @@ def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: in
 
 
 BEST_EFFORT_MARGINS = (1.0, 0.5, 0.25, 0.0)
+#: trajectory.wall_margin of a transcribed nominal (``_transcribed_nominal``): it is tracked with
+#: the one-step tube, which budgets one step of error, and re-solved near walls the cells' gains
+#: may not hold it off (a cart-pole's rail: with none, the re-solved nominal ran along x = 1.5 - eps
+#: and its shifted candidate left the domain by 0.35 m)
+TRANSCRIBED_WALL_MARGIN = 0.02
 """Fractions of W kept as the best-effort QP's one-step margin on the domain and the guards, tried
 in turn: the largest the model can meet (a poor model near a wall may meet none but a smaller one)."""
 
@@ -276,22 +281,25 @@ class AbstractionAgent:
         over its cells with the configured tube and, where that tube is stage-wise and no
         re-optimised seed ends in the target with it, with the one-step tube (the stage-wise
         tube can outgrow the domain over a long horizon: a cart whose position the cells' gains
-        do not hold). Returns (N, gap, solution, tube) of the first that ends in the target, or
-        None; each try is in ``record["transcription"]``."""
+        do not hold); the seed and the trajectory keep TRANSCRIBED_WALL_MARGIN of each range
+        off the walls. Returns (N, gap, solution, trajectory settings) of the first that ends
+        in the target, or None; each try is in ``record["transcription"]``."""
         from .control.transcription import transcribe
 
         task, tries = self.task, record.setdefault("transcription", [])
         budget = identify.episode_budget(self.env)
         tubes = [self.config.trajectory.tube] + \
             (["one_step"] if self.config.trajectory.tube == "stagewise" else [])
+        margin = max(self.config.trajectory.wall_margin, TRANSCRIBED_WALL_MARGIN)
         for N in identify.horizons(budget, self.config.control.horizon):
-            self.config = self.config.replace(tracking="trajectory",
-                                              trajectory={"horizon": N, "tube": tubes[0]})
+            self.config = self.config.replace(tracking="trajectory", trajectory={
+                "horizon": N, "tube": tubes[0], "wall_margin": margin})
             self._build_controller()
             mpc = self._tracker.mpc
             for seed in transcribe(self.network, x0, N, task.state_low, task.state_high,
                                    task.target.low, task.target.high, mpc.u_low, mpc.u_high,
-                                   self.u_ref, margin=self.epsilon):
+                                   self.u_ref,
+                                   margin=np.maximum(self._wall_margin(), self.epsilon)):
                 entry = {"horizon": N, **seed.summary(), "refined": []}
                 tries.append(entry)
                 if seed.inputs is None:
@@ -308,11 +316,21 @@ class AbstractionAgent:
                                              "seconds": time.perf_counter() - t})
                     if ends:
                         end = s.x_bar[-1] - self.x_goal
-                        return N, float(np.sqrt(end @ self.Q @ end)), s, tube
+                        return N, float(np.sqrt(end @ self.Q @ end)), s, \
+                            {"tube": tube, "wall_margin": margin}
                 if self.config.trajectory.tube != tubes[0]:
                     self.config = self.config.replace(trajectory={"tube": tubes[0]})
                     self._build_controller()
         return None
+
+    def _wall_margin(self) -> np.ndarray:
+        """How far inside the domain walls the trajectory keeps: ``trajectory.wall_margin`` of
+        each state's range (``_build_tracker``), and a transcribed seed at least eps."""
+        frac = self.config.trajectory.wall_margin
+        if not 0 <= frac < 0.5:
+            raise ValueError(f"trajectory.wall_margin must be in [0, 0.5), got {frac!r}")
+        task = self.task
+        return frac * (np.asarray(task.state_high, float) - np.asarray(task.state_low, float))
 
     def _first_tracking(self) -> str:
         """``tracking="auto"``'s first choice: the pursuit of the plan where there is a planner,
@@ -337,6 +355,7 @@ class AbstractionAgent:
         tried = record["trajectory_horizons"] = []
         x0 = np.asarray(self.task.initial_state, float)
         tube0 = self.config.trajectory.tube
+        settings0 = {"tube": tube0, "wall_margin": self.config.trajectory.wall_margin}
         best = None
         for N in identify.horizons(budget, self.config.control.horizon):
             self.config = self.config.replace(tracking="trajectory", trajectory={"horizon": N})
@@ -350,12 +369,12 @@ class AbstractionAgent:
             tried.append({"horizon": N, "status": str(s.status), "ends_in_target": ends,
                           "end_distance": gap, "seconds": time.perf_counter() - t})
             if best is None or ends or gap < best[1]:
-                best = (N, gap, s, tube0)
+                best = (N, gap, s, settings0)
             if ends:
                 break
         if not tried[-1]["ends_in_target"] and not self.task.obstacles:
             best = self._transcribed_nominal(x0, record) or best
-        N, gap, s, tube = best
+        N, gap, s, settings = best
         if not np.isfinite(gap):        # no trajectory was optimised: back to the first choice
             self.config = self.config.replace(tracking=first)
             self._build_controller()
@@ -369,12 +388,13 @@ class AbstractionAgent:
                 f"the agent tracks with {first!r} anyway, and the episodes will probably fail",
                 RuntimeWarning, stacklevel=3)
         else:
-            if (N, tube) != (self.config.trajectory.horizon, self.config.trajectory.tube):
-                self.config = self.config.replace(trajectory={"horizon": N, "tube": tube})
+            settings = {"horizon": N, **settings}
+            if any(getattr(self.config.trajectory, k) != v for k, v in settings.items()):
+                self.config = self.config.replace(trajectory=settings)
                 self._build_controller()
             self.trajectory = s
             record["tracking"] = f"trajectory ({N} steps" + \
-                (f", {tube} tube)" if tube != tube0 else ")")
+                (f", {settings['tube']} tube)" if settings["tube"] != tube0 else ")")
         self.report["trajectory"] = self._trajectory_summary()
         self.report["plan"] = self._plan_summary()
         self._report_diagnosis()
@@ -787,7 +807,8 @@ class AbstractionAgent:
     def _build_tracker(self, gain) -> TrajectoryTracker:
         """The long-horizon nominal of ``tracking="trajectory"`` (agents.abstraction.control.trajectory):
         horizon N_T, P_T = trajectory.terminal_factor x Q, the nominal's input box shrunk towards
-        its centre by trajectory.input_margin (the rest is left to the error feedback)."""
+        its centre by trajectory.input_margin (the rest is left to the error feedback), its
+        state box trajectory.wall_margin of each range inside the domain walls."""
         cfg, task, tr = self.config, self.task, self.config.trajectory
         if tr.horizon < 1:
             raise ValueError(f"tracking='trajectory' needs trajectory.horizon >= 1, got {tr.horizon}")
@@ -795,8 +816,9 @@ class AbstractionAgent:
             raise ValueError(f"trajectory.input_margin must be in [0, 1), got {tr.input_margin}")
         lo, hi = np.asarray(task.action_low, float), np.asarray(task.action_high, float)
         mid, half = (lo + hi) / 2, (1 - tr.input_margin) * (hi - lo) / 2
-        mpc = TubeMPC(self.Q, self.R, horizon=tr.horizon, x_low=task.state_low,
-                      x_high=task.state_high, u_low=mid - half, u_high=mid + half,
+        margin = self._wall_margin()
+        mpc = TubeMPC(self.Q, self.R, horizon=tr.horizon, x_low=task.state_low + margin,
+                      x_high=task.state_high - margin, u_low=mid - half, u_high=mid + half,
                       w_bound=self.epsilon, gain=gain, P=tr.terminal_factor * self.Q,
                       tighten_rows=self.safety.tighten_rows,
                       tighten_inputs=self.safety.tighten_inputs, guards=self.safety.guard_fn,
@@ -999,13 +1021,17 @@ class AbstractionAgent:
 
     def _start_trajectory(self, x0) -> None:
         """Start tracking from x0: the offline trajectory when it starts at x0, else one
-        re-optimised from x0, warm-started with the offline inputs (the sampled starts only where
-        that is not certified: ``TrajectoryTracker.reoptimise``)."""
+        re-optimised from x0, warm-started with the offline trajectory's shifted candidate from
+        x0 (its inputs under the error feedback, rolled out on the model:
+        ``TrajectoryTracker.shifted_inputs``; the sampled starts only where that is not
+        certified: ``TrajectoryTracker.reoptimise``)."""
         s = self.trajectory
         if s is not None and s.ok and np.array_equal(s.x_bar[0], x0):
             self._tracker.start(x0, solution=s)
+        elif s is None or not s.ok:
+            self._tracker.start(x0)
         else:
-            self._tracker.start(x0, u_init=None if s is None or not s.ok else s.u_bar)
+            self._tracker.start(x0, u_init=self._tracker.shifted_inputs(x0, s, 0))
 
     def _in_cell(self, key: str, z, tol: float = 1e-7) -> bool:
         """Whether z lies in the affine region of cell ``key``: its (closed) polytope's rows from

@@ -161,6 +161,8 @@ class TrajectoryConfig:
     restart: bool = False               # fewer than control.horizon steps left outside the target:
                                         # optimise a new one from the state (else the tube-MPC
                                         # takes over when it is used up)
+    wall_margin: float = 0.0            # the nominal keeps this fraction of each state's range
+                                        # inside the domain walls (its QP's state box)
 
 
 SECTIONS = {"data": DataConfig, "model": ModelConfig, "error_bound": ErrorBoundConfig,

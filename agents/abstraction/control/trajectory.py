@@ -288,6 +288,11 @@ def _rank(s: MPCSolution) -> tuple:
     return (not s.ok, s.status != Status.OPTIMAL, s.info.get("rollout_cost", np.inf))
 
 
+#: ``TrajectoryTracker.reoptimise``: inside the tube, a re-solve may cost at most this times the
+#: current nominal's remaining J (more: it gives up the route)
+ROUTE_COST_FACTOR = 2.0
+
+
 class TrajectoryTracker:
     """Track an optimised nominal trajectory (module docstring).
 
@@ -337,7 +342,8 @@ class TrajectoryTracker:
                                    max_iter=self.max_iter if max_iter is None else max_iter,
                                    **sampling)
 
-    def reoptimise(self, x0, u_init, horizon=None, in_tube: bool = False) -> MPCSolution:
+    def reoptimise(self, x0, u_init, horizon=None, in_tube: bool = False,
+                   route_cost: float | None = None) -> MPCSolution:
         """The trajectory from x0 warm-started with ``u_init``.  With ``in_tube`` (x0 within the
         tube of the nominal the warm start continues: the one-step tube's routine re-solve)
         first the modes of its rollout re-solved by one QP, every step in its cell
@@ -348,24 +354,70 @@ class TrajectoryTracker:
         offline trajectory started, and the sampled starts (``optimise``) -- the best of them by
         ``_rank``: a warm start from another state can lead the local optimisation astray (a
         mountain car started 0.06 further up its valley, where the offline inputs rock it at the
-        wrong times)."""
+        wrong times).
+
+        ``route_cost``: J of the current nominal's remaining steps (``step``).  Inside the tube,
+        a candidate other than the QP over the warm start's cells is kept only where its rollout
+        costs at most ROUTE_COST_FACTOR times that; where none does, the result is not ok (the
+        caller goes on along the current nominal): a certified re-solve that gives up the route
+        (a cart-pole's swing-up abandoned mid-swing, where the shifted candidate met the rail)
+        is worse than the nominal it replaces."""
+        def keeps_route(sol):
+            return route_cost is None or not in_tube or (
+                sol.ok and self._rollout_cost(x0, sol.u_bar) <= ROUTE_COST_FACTOR * route_cost)
+
         new = None
         if in_tube:
             new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0)
-            if new.status != Status.OPTIMAL:
-                new = self.repair(x0, u_init, horizon) or new
-        if new is None or new.status != Status.OPTIMAL:
-            new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
+            if new.status == Status.OPTIMAL:
+                return new
+            repaired = self.repair(x0, u_init, horizon)
+            if repaired is not None and keeps_route(repaired):
+                return repaired
+        new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False)
         if new.status != Status.OPTIMAL:
             cold = self.optimise(x0, u_init=None, horizon=horizon)
             if _rank(cold) < _rank(new):
                 new = cold
+        if not keeps_route(new):
+            return MPCSolution(Status.INFEASIBLE, None, None, [], new.horizon,
+                               qp_status="every re-solve gives up the route")
         return new
+
+    def _remaining_cost(self, s: MPCSolution, k: int) -> float:
+        """J of the nominal ``s`` from its step k on (its own states and inputs)."""
+        X, U = s.x_bar[k:], s.u_bar[k:]
+        J, _ = rollout_objective(self.mpc, X[None], U[None], np.zeros((1, len(U)), bool),
+                                 self.x_ref, self.u_ref, self.terminal)
+        return float(J[0])
+
+    def _rollout_cost(self, x0, U) -> float:
+        """J of inputs U's rollout from x0 (``rollout_cost``)."""
+        return rollout_cost(self.mpc, x0, U, self.locate, self.allowed, self.x_ref, self.u_ref,
+                            self.terminal)[0]
 
     def repair(self, x0, u_init, horizon=None) -> MPCSolution | None:
         """``repair_first_inputs`` of the warm start ``u_init`` from x0."""
         return repair_first_inputs(self.mpc, x0, self.locate, self.allowed, self.x_ref,
                                    self.u_ref, u_init, self.terminal, horizon)
+
+    def shifted_inputs(self, x, s: MPCSolution, k: int) -> np.ndarray:
+        """The warm start of a re-solve from x at step k of ``s``: its inputs from step k with
+        the error feedback, rolled out on the model from x, u_j = sat(u_bar_j - K_j (x_j -
+        x_bar_j)), x_{j+1} = NN(x_j, u_j) (the shifted candidate of tube MPC, eq. 31 along the
+        nominal). The rollout of the bare inputs u_bar_k.. from a perturbed x drifts away from
+        the nominal where the system is unstable along it (a cart-pole's pole near upright):
+        its cells, the re-solve's constraints, then lead away from the target. Without a model
+        (``predict``), the bare inputs."""
+        if self.predict is None:
+            return s.u_bar[k:]
+        x_hat, out = np.asarray(x, float), []
+        for j in range(k, s.horizon):
+            u, _ = feedback_input(s.u_bar[j], self.mpc.gain(s.modes[j]), x_hat, s.x_bar[j],
+                                  self.mpc.u_low, self.mpc.u_high)
+            out.append(u)
+            x_hat = np.asarray(self.predict(x_hat, u), float)
+        return np.array(out)
 
     def _next_in_tube(self, x, u, s: MPCSolution, k: int) -> bool:
         """The one-step certificate of a tracked step (class docstring): NN(x, u) + W inside the
@@ -410,7 +462,8 @@ class TrajectoryTracker:
         self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
         reoptimised = False
         if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
-            new = self.reoptimise(x, s.u_bar[k:], horizon=s.horizon - k, in_tube=in_tube)
+            new = self.reoptimise(x, self.shifted_inputs(x, s, k), horizon=s.horizon - k,
+                                  in_tube=in_tube, route_cost=self._remaining_cost(s, k))
             self.reoptimisations += 1
             reoptimised = True
             if new.ok:
