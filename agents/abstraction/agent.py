@@ -128,13 +128,14 @@ def equilibrium_input(network: ReLUNetwork, x_ref, u_low, u_high, iterations: in
 
 
 BEST_EFFORT_MARGINS = (1.0, 0.5, 0.25, 0.0)
+"""Fractions of W kept as the best-effort QP's one-step margin on the domain and the guards, tried
+in turn: the largest the model can meet (a poor model near a wall may meet none but a smaller one)."""
+
 #: trajectory.wall_margin of a transcribed nominal (``_transcribed_nominal``): it is tracked with
 #: the one-step tube, which budgets one step of error, and re-solved near walls the cells' gains
 #: may not hold it off (a cart-pole's rail: with none, the re-solved nominal ran along x = 1.5 - eps
 #: and its shifted candidate left the domain by 0.35 m)
 TRANSCRIBED_WALL_MARGIN = 0.02
-"""Fractions of W kept as the best-effort QP's one-step margin on the domain and the guards, tried
-in turn: the largest the model can meet (a poor model near a wall may meet none but a smaller one)."""
 
 
 class AbstractionAgent:
@@ -376,7 +377,7 @@ class AbstractionAgent:
             best = self._transcribed_nominal(x0, record) or best
         N, gap, s, settings = best
         if not np.isfinite(gap):        # no trajectory was optimised: back to the first choice
-            self.config = self.config.replace(tracking=first)
+            self.config = self.config.replace(tracking=first, trajectory=settings)
             self._build_controller()
             self.trajectory = None
             record["tracking"] = f"{first} (no long nominal found)"
