@@ -1,7 +1,8 @@
 """One BLAS thread while the agent computes: its matrices are small (a state of 2-6 dimensions,
 QPs of a few hundred variables), where a multi-threaded BLAS only adds synchronisation. Measured
-on the leg (2 cores, OpenBLAS's default 2 threads against 1): a control step's p99 110 ms
-against 20 ms, a Riccati equation of the minimax gain 16 ms against 1 ms.
+on the leg (seed 1, 2 episodes, 2 cores, OpenBLAS's default 2 threads against 1): a control
+step's p99 46 ms against 15 ms; under cProfile a Riccati equation of the minimax gain took 16 ms
+against 1 ms.
 
 ``evaluate.py`` sets ``OPENBLAS_NUM_THREADS=1`` before numpy is imported; a user's own script
 usually imports numpy first, so the agent's ``learn``, ``start_episode`` and ``predict`` limit

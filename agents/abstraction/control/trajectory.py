@@ -289,8 +289,11 @@ def _rank(s: MPCSolution) -> tuple:
 
 
 #: ``TrajectoryTracker.reoptimise``: inside the tube, a re-solve may cost at most this times the
-#: current nominal's remaining J (more: it gives up the route)
-ROUTE_COST_FACTOR = 2.0
+#: current nominal's remaining J (more: it gives up the route). Measured: the repairs that gave up
+#: a cart-pole's swing-up cost 60-95 times the nominal's remaining J; parking's repairs, which
+#: brake at the speed wall and park, 1-28 times (seed 15; at 2, three of them were refused and
+#: the cold starts that followed took parking's p99 over 20 seeds from 143 ms to 1.4 s)
+ROUTE_COST_FACTOR = 50.0
 
 
 class TrajectoryTracker:
