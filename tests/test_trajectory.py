@@ -369,11 +369,10 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
 
 def test_inside_the_tube_a_re_solve_that_gives_up_the_route_is_not_kept():
     """route_cost (the current nominal's remaining J): inside the tube a repaired or
-    re-optimised candidate costing over ROUTE_COST_FACTOR times it is not kept; where every
+    re-optimised candidate costing over route_cost_factor times it is not kept; where every
     candidate does, reoptimise's result is not ok, so the tracker goes on along its nominal.
     The QP over the warm start's own cells is kept whatever it costs."""
     from agents.abstraction.control.status import Status
-    from agents.abstraction.control.trajectory import ROUTE_COST_FACTOR
     from agents.abstraction.control.tube_mpc import MPCSolution
 
     def sol(status, cost):      # the rollout cost rides in the inputs (Scripted._rollout_cost)
@@ -382,7 +381,8 @@ def test_inside_the_tube_a_re_solve_that_gives_up_the_route_is_not_kept():
 
     class Scripted(TrajectoryTracker):
         def __init__(self, results):
-            super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0])
+            super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0],
+                             route_cost_factor=2.0)
             self.results = results
 
         def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None):
@@ -395,7 +395,7 @@ def test_inside_the_tube_a_re_solve_that_gives_up_the_route_is_not_kept():
             return float(U[0, 0])
 
     U, route = np.zeros((5, 1)), 10.0
-    high = ROUTE_COST_FACTOR * route + 1.0
+    high = 2.0 * route + 1.0
     cases = [  # (qp, repair, warm, cold) -> kept
         ((sol("optimal", 1e3), sol("optimal", 5.0), sol("optimal", 5.0), sol("optimal", 5.0)), "qp"),
         ((sol("uncertified", 5.0), sol("optimal", 15.0), sol("optimal", 5.0), sol("optimal", 5.0)), "repair"),

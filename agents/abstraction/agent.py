@@ -136,6 +136,12 @@ in turn: the largest the model can meet (a poor model near a wall may meet none 
 #: may not hold it off (a cart-pole's rail: with none, the re-solved nominal ran along x = 1.5 - eps
 #: and its shifted candidate left the domain by 0.35 m)
 TRANSCRIBED_WALL_MARGIN = 0.02
+#: trajectory.route_cost_factor of a transcribed nominal: a re-solve inside the tube costing more
+#: than this times its remaining J gives up the route (a cart-pole's repairs that ended with the
+#: pole hanging cost 60-95 times it). Not for other nominals: parking's repairs, which brake at the
+#: speed wall and park, cost 1-28 times theirs; refused at 2, the cold starts that followed took
+#: parking's p99 over 20 seeds to 1.4 s, and at 50 one cart-pole episode in six was given up
+TRANSCRIBED_ROUTE_COST_FACTOR = 2.0
 
 
 class AbstractionAgent:
@@ -283,7 +289,8 @@ class AbstractionAgent:
         re-optimised seed ends in the target with it, with the one-step tube (the stage-wise
         tube can outgrow the domain over a long horizon: a cart whose position the cells' gains
         do not hold); the seed and the trajectory keep TRANSCRIBED_WALL_MARGIN of each range
-        off the walls. Returns (N, gap, solution, trajectory settings) of the first that ends
+        off the walls, and its re-solves refuse a route given up (TRANSCRIBED_ROUTE_COST_FACTOR).
+        Returns (N, gap, solution, trajectory settings) of the first that ends
         in the target, or None; each try is in ``record["transcription"]``."""
         from .control.transcription import transcribe
 
@@ -294,7 +301,8 @@ class AbstractionAgent:
         margin = max(self.config.trajectory.wall_margin, TRANSCRIBED_WALL_MARGIN)
         for N in identify.horizons(budget, self.config.control.horizon):
             self.config = self.config.replace(tracking="trajectory", trajectory={
-                "horizon": N, "tube": tubes[0], "wall_margin": margin})
+                "horizon": N, "tube": tubes[0], "wall_margin": margin,
+                "route_cost_factor": TRANSCRIBED_ROUTE_COST_FACTOR})
             self._build_controller()
             mpc = self._tracker.mpc
             for seed in transcribe(self.network, x0, N, task.state_low, task.state_high,
@@ -317,8 +325,9 @@ class AbstractionAgent:
                                              "seconds": time.perf_counter() - t})
                     if ends:
                         end = s.x_bar[-1] - self.x_goal
-                        return N, float(np.sqrt(end @ self.Q @ end)), s, \
-                            {"tube": tube, "wall_margin": margin}
+                        return N, float(np.sqrt(end @ self.Q @ end)), s, {
+                            "tube": tube, "wall_margin": margin,
+                            "route_cost_factor": TRANSCRIBED_ROUTE_COST_FACTOR}
                 if self.config.trajectory.tube != tubes[0]:
                     self.config = self.config.replace(trajectory={"tube": tubes[0]})
                     self._build_controller()
@@ -356,7 +365,8 @@ class AbstractionAgent:
         tried = record["trajectory_horizons"] = []
         x0 = np.asarray(self.task.initial_state, float)
         tube0 = self.config.trajectory.tube
-        settings0 = {"tube": tube0, "wall_margin": self.config.trajectory.wall_margin}
+        settings0 = {"tube": tube0, "wall_margin": self.config.trajectory.wall_margin,
+                     "route_cost_factor": self.config.trajectory.route_cost_factor}
         best = None
         for N in identify.horizons(budget, self.config.control.horizon):
             self.config = self.config.replace(tracking="trajectory", trajectory={"horizon": N})
@@ -831,7 +841,7 @@ class AbstractionAgent:
         return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
                                  sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"),
-                                 predict=self._predict)
+                                 predict=self._predict, route_cost_factor=tr.route_cost_factor)
 
     def _trajectory_summary(self) -> dict | None:
         s = self.trajectory

@@ -163,6 +163,9 @@ class TrajectoryConfig:
                                         # takes over when it is used up)
     wall_margin: float = 0.0            # the nominal keeps this fraction of each state's range
                                         # inside the domain walls (its QP's state box)
+    route_cost_factor: float | None = None  # inside the tube, a re-solve costing over this times
+                                        # the nominal's remaining J is refused (None: no such rule;
+                                        # TrajectoryTracker.reoptimise)
 
 
 SECTIONS = {"data": DataConfig, "model": ModelConfig, "error_bound": ErrorBoundConfig,

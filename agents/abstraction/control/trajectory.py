@@ -288,14 +288,6 @@ def _rank(s: MPCSolution) -> tuple:
     return (not s.ok, s.status != Status.OPTIMAL, s.info.get("rollout_cost", np.inf))
 
 
-#: ``TrajectoryTracker.reoptimise``: inside the tube, a re-solve may cost at most this times the
-#: current nominal's remaining J (more: it gives up the route). Measured: the repairs that gave up
-#: a cart-pole's swing-up cost 60-95 times the nominal's remaining J; parking's repairs, which
-#: brake at the speed wall and park, 1-28 times (seed 15; at 2, three of them were refused and
-#: the cold starts that followed took parking's p99 over 20 seeds from 143 ms to 1.4 s)
-ROUTE_COST_FACTOR = 50.0
-
-
 class TrajectoryTracker:
     """Track an optimised nominal trajectory (module docstring).
 
@@ -317,9 +309,12 @@ class TrajectoryTracker:
     def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
                  terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
                  tube_tol: float = 1e-9, sampling: dict | None = None, sound_tube: bool = False,
-                 predict=None):
+                 predict=None, route_cost_factor: float | None = None):
         self.sound_tube = bool(sound_tube) and mpc.tube == "stagewise"
         self.predict = predict
+        if route_cost_factor is not None and not route_cost_factor >= 1:
+            raise ValueError(f"route_cost_factor must be None or >= 1, got {route_cost_factor!r}")
+        self.route_cost_factor = route_cost_factor
         self.mpc, self.locate, self.allowed = mpc, locate, allowed
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
         self.u_low, self.u_high = np.asarray(u_low, float), np.asarray(u_high, float)
@@ -359,15 +354,17 @@ class TrajectoryTracker:
         mountain car started 0.06 further up its valley, where the offline inputs rock it at the
         wrong times).
 
-        ``route_cost``: J of the current nominal's remaining steps (``step``).  Inside the tube,
-        a candidate other than the QP over the warm start's cells is kept only where its rollout
-        costs at most ROUTE_COST_FACTOR times that; where none does, the result is not ok (the
-        caller goes on along the current nominal): a certified re-solve that gives up the route
-        (a cart-pole's swing-up abandoned mid-swing, where the shifted candidate met the rail)
-        is worse than the nominal it replaces."""
+        ``route_cost``: J of the current nominal's remaining steps (``step`` passes it where the
+        tracker has a ``route_cost_factor``).  Inside the tube, a candidate other than the QP
+        over the warm start's cells is kept only where its rollout costs at most
+        ``route_cost_factor`` times that; where none does, the result is not ok (the caller goes
+        on along the current nominal): a certified re-solve that gives up the route (a
+        cart-pole's swing-up abandoned mid-swing, where the shifted candidate met the rail) is
+        worse than the nominal it replaces."""
         def keeps_route(sol):
             return route_cost is None or not in_tube or (
-                sol.ok and self._rollout_cost(x0, sol.u_bar) <= ROUTE_COST_FACTOR * route_cost)
+                sol.ok and self._rollout_cost(x0, sol.u_bar)
+                <= self.route_cost_factor * route_cost)
 
         new = None
         if in_tube:
@@ -465,8 +462,9 @@ class TrajectoryTracker:
         self.last_in_tube, self.last_x_pred = in_tube, s.x_bar[k].tolist()
         reoptimised = False
         if (self.mpc.tube == "one_step" or not in_tube) and s.horizon - k >= self.min_horizon:
+            route = None if self.route_cost_factor is None else self._remaining_cost(s, k)
             new = self.reoptimise(x, self.shifted_inputs(x, s, k), horizon=s.horizon - k,
-                                  in_tube=in_tube, route_cost=self._remaining_cost(s, k))
+                                  in_tube=in_tube, route_cost=route)
             self.reoptimisations += 1
             reoptimised = True
             if new.ok:
