@@ -362,7 +362,7 @@ class TrajectoryTracker:
         cart-pole's swing-up abandoned mid-swing, where the shifted candidate met the rail) is
         worse than the nominal it replaces."""
         def keeps_route(sol):
-            return route_cost is None or not in_tube or (
+            return route_cost is None or self.route_cost_factor is None or not in_tube or (
                 sol.ok and self._rollout_cost(x0, sol.u_bar)
                 <= self.route_cost_factor * route_cost)
 
