@@ -633,3 +633,38 @@ def test_the_damped_iteration_settles_where_the_undamped_one_alternates():
     ctrl.step(np.array([-1.5, 0.0]))
     assert seen == [0.5]
     assert alternating >= 3
+
+
+def test_one_step_tube_tightens_every_later_step_by_w_alone():
+    """The one-step tube: E_0 = {0} and E_i = W for i >= 1, so a row of step i >= 1 with
+    tightening direction c is tightened by |c|' eps, an input bound by |K row|' eps, and the
+    tube's half-widths are eps; checked over a long horizon (the condensed build keeps only
+    W's generator columns for this tube)."""
+    A, B, c = double_integrator()
+    H, h = box([-2, -1.5, -1], [2, 1.5, 1])
+    md = Mode(A, B, c, H, h, "a")
+    eps = np.array([0.01, 0.03])
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    mpc = TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=40, x_low=[-2, -1.5], x_high=[2, 1.5],
+                  u_low=[-1.0], u_high=[1.0], w_bound=eps, gain=K, tube="one_step")
+    prob = mpc._problem([md] * 40, None, True, False)
+    later = prob.rstep > 0
+    C = prob.Hx_rows - prob.Hu_rows @ K
+    assert np.allclose(prob.t0[later], np.abs(C[later]) @ eps, rtol=0, atol=1e-12)
+    assert np.all(prob.t0[~later] == 0.0)
+    ti = np.r_[0.0, np.full(39, (np.abs(K) @ eps).item())]
+    assert np.allclose(prob.lb0, -1.0 + ti) and np.allclose(prob.ub0, 1.0 - ti)
+    assert np.allclose(prob.box0[1:], eps) and np.all(prob.box0[0] == 0.0)
+
+
+def test_per_step_products_equal_a_product_per_row():
+    """``condensed._PerStep``: each row times its step's matrix, steps of uneven (and zero)
+    row counts."""
+    from agents.abstraction.control.condensed import _PerStep
+
+    rng = np.random.default_rng(0)
+    counts = np.array([3, 0, 5, 1, 4])
+    rstep = np.repeat(np.arange(counts.size), counts)
+    rows, mats = rng.standard_normal((counts.sum(), 3)), rng.standard_normal((counts.size, 3, 7))
+    want = np.stack([rows[r] @ mats[rstep[r]] for r in range(rows.shape[0])])
+    assert np.allclose(_PerStep(rstep, counts).product(rows, mats), want, rtol=0, atol=1e-12)

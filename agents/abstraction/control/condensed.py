@@ -90,6 +90,8 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
     nu = Nt * m + (m if joint_T else 0)
     nv = nu + (1 if (soft and terminal is not None) else 0)
     Mr, PW, dev = mpc.recursions.get(mpc, modes, keys)
+    if mpc.tube == "one_step":      # E_i = W alone: only W's n generator columns are in use
+        PW = PW[:, :, :2 * n]
     nz = n + nv + 1
     M = np.zeros((Nt + 1, n, nz))            # [S_i | T_i | d_i] with the QP's extra columns
     M[:, :, :n + Nt * m] = Mr[:, :n, :-1]
@@ -147,13 +149,15 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
         last.append(np.hstack([Hx, Hu, ht[:, None], Ci, np.full((len(ht), 1), 2.0)]))
     blocks.append(np.vstack(last))
     rows = np.vstack(blocks)
-    rstep = np.repeat(np.arange(Nt + 1), [b.shape[0] for b in blocks])
+    counts = np.array([b.shape[0] for b in blocks])
+    rstep = np.repeat(np.arange(Nt + 1), counts)
+    per_step = _PerStep(rstep, counts)
     Hx_all, Hu_all, h_all = rows[:, :n], rows[:, n:n + m], rows[:, n + m]
     C, kind = rows[:, n + m + 1:2 * n + m + 1], rows[:, -1].astype(int)
     is_term = kind == 2
     # x_i = S_i x0 + T_i v + d_i, so a row (hx, hu) of step i reads
     # (hx T_i + hu at input block i [- slack]) v <= h - hx d_i - (hx S_i) x0
-    HM = np.einsum("rj,rjk->rk", Hx_all, M[rstep])
+    HM = per_step.product(Hx_all, M)
     Gx, Gm, gm = HM[:, :n], HM[:, n:n + nv].copy(), h_all - HM[:, -1]
     hu_rows = np.flatnonzero(Hu_all.any(1))
     if hu_rows.size:   # input block i (the terminal's u_N is block Nt)
@@ -167,9 +171,9 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
         M0 = None
         box0 = np.tile(np.abs(Zfix).sum(1), (Nt + 1, 1))
     else:
-        CP = np.einsum("rj,rjk->rk", C, PW[rstep])
-        M0, t0 = CP[:, :n], np.abs(CP[:, n:]) @ np.ones(Nt * n)
-        box0 = np.abs(Wpad) @ np.ones(Nt * n)
+        CP = per_step.product(C, PW)
+        M0, t0 = CP[:, :n], np.abs(CP[:, n:]).sum(1)
+        box0 = np.abs(Wpad).sum(2)
     # input bounds: u_i in U tightened by h_{E_i}(K_i row), and their maps for E_0 != {0}
     if nv > nu:
         lb[nu] = 0.0
@@ -180,7 +184,7 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
         ti = np.abs(Kst @ Zfix).sum(2)
     else:
         KP = np.matmul(Kst, PW[steps])
-        ti = np.abs(KP[:, :, n:]) @ np.ones(Nt * n)
+        ti = np.abs(KP[:, :, n:]).sum(2)
         if mpc.tighten_inputs:
             KPhi[:] = KP[:, :, :n].reshape(-1, n)
     if not mpc.tighten_inputs:
@@ -203,10 +207,15 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
     if Gm.shape[0]:
         # group equal rows by a projection on fixed irrational weights (a 1-D sort, much
         # cheaper than np.unique(axis=0)); a collision of unequal rows (checked) falls back
-        GG = np.hstack([Gm, Gx])
-        proj = (GG * np.sqrt(np.arange(2.0, GG.shape[1] + 2.0))).sum(1)
+        weights = np.sqrt(np.arange(2.0, nv + n + 2.0))
+        # (elementwise, not a matrix product: equal rows must project to equal floats)
+        proj = (Gm * weights[:nv]).sum(1) + (Gx * weights[nv:]).sum(1)
         _, first, inv = np.unique(proj, return_index=True, return_inverse=True)
-        if first.size < GG.shape[0] and not np.array_equal(GG, GG[first][inv.ravel()]):
+        rep = first[inv.ravel()]
+        dup = np.flatnonzero(rep != np.arange(rep.size))
+        if dup.size and not (np.array_equal(Gm[dup], Gm[rep[dup]])
+                             and np.array_equal(Gx[dup], Gx[rep[dup]])):
+            GG = np.hstack([Gm, Gx])
             _, first, inv = np.unique(GG, axis=0, return_index=True, return_inverse=True)
         if first.size < Gm.shape[0]:
             # groups in the order of their first row
@@ -230,6 +239,25 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
         g_t0=gm - t0, rstep=rstep, is_cell=kind == 0, is_term=is_term, nrows=Gm.shape[0],
         row_order=order, row_starts=starts, Mall=Mall, lb0=lb, ub0=ub, box0=box0,
         deviation=dev)
+
+
+class _PerStep:
+    """Products of each constraint row with its step's matrix, rows grouped by step (``rstep``
+    sorted, ``counts`` rows a step): the rows are scattered into a zero-padded (steps, R, .)
+    block, multiplied by the steps' matrices in one batched product and gathered back -- the
+    same sums as ``einsum("rj,rjk->rk", rows, mats[rstep])`` without copying a matrix per row."""
+
+    def __init__(self, rstep, counts):
+        self.shape = (len(counts), int(counts.max()) if counts.size else 0)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.index = rstep * self.shape[1] + (np.arange(rstep.size) - starts[rstep])
+
+    def product(self, rows, mats):
+        """Row r of the result: rows[r] @ mats[rstep[r]]."""
+        padded = np.zeros((self.shape[0] * self.shape[1], rows.shape[1]))
+        padded[self.index] = rows
+        out = np.matmul(padded.reshape(*self.shape, rows.shape[1]), mats)
+        return out.reshape(-1, mats.shape[2])[self.index]
 
 
 class Recursions:
