@@ -244,8 +244,8 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
 class _PerStep:
     """Products of each constraint row with its step's matrix, rows grouped by step (``rstep``
     sorted, ``counts`` rows a step): the rows are scattered into a zero-padded (steps, R, .)
-    block, multiplied by the steps' matrices in one batched product and gathered back -- the
-    same sums as ``einsum("rj,rjk->rk", rows, mats[rstep])`` without copying a matrix per row."""
+    block, multiplied by the steps' matrices in one batched product and gathered back --
+    ``einsum("rj,rjk->rk", rows, mats[rstep])`` (to rounding) without copying a matrix per row."""
 
     def __init__(self, rstep, counts):
         self.shape = (len(counts), int(counts.max()) if counts.size else 0)
