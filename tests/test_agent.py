@@ -162,6 +162,30 @@ def test_trajectory_tracking_follows_the_offline_nominal_and_survives_save_load(
     np.testing.assert_allclose(rec2.actions, rec.actions, atol=1e-9)
 
 
+def test_disturbed_warm_up_runs_with_trajectory_tracking_keep_the_trajectory_and_actions():
+    """With trajectory tracking the warm-up's disturbed runs re-solve the trajectory from the
+    disturbed states (the one-step tube re-solves every step): they meet cells the plain run does
+    not, and leave the offline trajectory and every later action as they were."""
+    env = gymnasium.make("na_envs/InvertedPendulum-v0", w_max=0.05, max_episode_steps=60)
+    cfg = preset("pendulum", "quick", tracking="trajectory", trajectory_horizon=30,
+                 trajectory_tube="one_step", planner="none", hidden=(32,))
+    agent = AbstractionAgent(env, cfg).learn(seed=0)
+    x0 = np.asarray(env.unwrapped.task.initial_state, float)
+    u_bar = agent.trajectory.u_bar.copy()
+    known, actions = {}, {}
+    for runs in (0, 2):
+        agent.config = cfg.replace(control={"warm_up_runs": runs})
+        agent._gains.clear()
+        agent._build_controller()
+        out = agent.warm_up()
+        assert out["disturbed_runs"] == runs and len(out["steps"]) == 1 + runs
+        known[runs] = set(agent._gains)
+        np.testing.assert_array_equal(agent.trajectory.u_bar, u_bar)
+        actions[runs] = np.asarray(run_episode(env, agent, seed=3, initial_state=x0).actions)
+    assert known[0] < known[2]                  # the disturbed re-solves met more cells
+    np.testing.assert_array_equal(actions[0], actions[2])
+
+
 def test_start_episode_plans_before_the_first_step_and_changes_no_action():
     """start_episode(x0) optimises the trajectory from x0 before the first step; predict at x0
     with episode_start then goes on from it (no second start), at another state it plans anew.

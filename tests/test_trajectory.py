@@ -244,7 +244,10 @@ def test_a_warm_start_whose_first_cell_leaves_no_way_back_is_repaired_in_its_fir
                   tube="one_step")
     x0, U = np.array([0.97]), np.full((5, 1), 0.05)
     args = (mpc, x0, in_slab, None, [0.9], [0.0])
-    assert optimise_trajectory(*args, u_init=U, max_iter=0).status != "optimal"
+    kept = optimise_trajectory(*args, u_init=U, max_iter=0)
+    assert kept.status == "uncertified" and kept.qp_solves == 2   # the final QP, then the kept one
+    bare = optimise_trajectory(*args, u_init=U, max_iter=0, keep_uncertified=False)
+    assert not bare.ok and bare.qp_solves == 1 and bare.status == "infeasible"
     rep = repair_first_inputs(*args, U)
     assert rep is not None and rep.status == "optimal" and rep.info["repaired_inputs"] == 1
     assert rep.u_bar[0, 0] <= -0.2 + 1e-9 and np.all(rep.u_bar[1:] >= 0.0 - 1e-9)
@@ -336,7 +339,8 @@ def test_a_warm_start_that_is_not_certified_gives_way_to_a_cold_start():
             super().__init__(make_mpc(horizon=5), locate, None, GOAL, [0.0], [-1.0], [1.0])
             self.results, self.calls = {"warm": warm, "cold": cold}, []
 
-        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None):
+        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None,
+                     keep_uncertified=True):
             kind = "cold" if u_init is None else "qp" if max_iter == 0 else "warm"
             self.calls.append((kind, sample))
             return self.results[kind]
@@ -385,7 +389,8 @@ def test_inside_the_tube_a_re_solve_that_gives_up_the_route_is_not_kept():
                              route_cost_factor=2.0)
             self.results = results
 
-        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None):
+        def optimise(self, x0, u_init=None, horizon=None, sample=True, max_iter=None,
+                     keep_uncertified=True):
             return self.results["cold" if u_init is None else "qp" if max_iter == 0 else "warm"]
 
         def repair(self, x0, u_init, horizon=None):

@@ -250,9 +250,10 @@ class AbstractionAgent:
         or until the target; then ``control.warm_up_runs`` times more from each start with a
         disturbance drawn uniformly in the tube's W at every step, x+ = NN(x, u) + w (seeded by
         the agent's seed), so that the cells next to the model's own path -- those the real loop,
-        whose error is bounded by W, visits -- are met too (not with trajectory tracking, which
-        re-optimises a disturbed run's nominal at once). The cells, gains and margins are kept
-        (they do not depend on eps); the nominal, the tube and the log are reset.
+        whose error is bounded by W, visits -- are met too (with trajectory tracking: the cells
+        of the re-solves from the disturbed states). The cells, gains and margins are kept (they
+        do not depend on eps); the nominal, the tube and the log are reset, and each episode
+        starts its trajectory afresh from the offline one (``_start_trajectory``).
         ``control.warm_up=False`` skips it. Returns, and keeps in ``report["warm_up"]``: starts,
         disturbed runs, steps, seconds."""
         control = self.config.control
@@ -269,7 +270,7 @@ class AbstractionAgent:
             starts += [np.asarray(box.low, float), np.asarray(box.high, float)]
         budget = identify.episode_budget(self.env)
         steps = [identify.model_reaches(self, budget, x0)[1] for x0 in starts]
-        runs = int(control.warm_up_runs) if self._tracker is None else 0
+        runs = int(control.warm_up_runs)
         rng, w = np.random.default_rng(self.seed), np.asarray(self.epsilon, float)
         for _ in range(runs):
             steps += [identify.model_reaches(self, budget, x0, lambda t: rng.uniform(-w, w))[1]

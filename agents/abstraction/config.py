@@ -279,8 +279,11 @@ _LEG_CONTROL = dict(tracking="target", horizon=20, reinit="always", tighten="saf
                     tube="one_step", warm_up_runs=4)
 _SWINGUP_CONTROL = dict(tracking="trajectory", trajectory_horizon=440, horizon=20,
                         q_weights=(1.0, 0.01), reinit="always", tighten="safety")
+# parking's slow steps are re-solves that meet cells first in the real loop (a cell's polytope
+# and minimax gain): 4 warm-up runs disturbed in W meet most of them offline (about 6 s a seed;
+# docs/experiments.md)
 _PARKING_CONTROL = dict(tracking="trajectory", trajectory_horizon=60, trajectory_tube="one_step",
-                        trajectory_restart=True,
+                        trajectory_restart=True, warm_up_runs=4,
                         q_weights=(1.0, 1.0, 0.1, 0.01), horizon=10, reinit="always",
                         tighten="safety", gain_r=(0.01, 0.4))
 # the exact plan, for planner="exact" (the preset plans none): the input slice, every state

@@ -106,13 +106,16 @@ def rollout_cost(mpc: TubeMPC, x0, U, locate, allowed, x_ref, u_ref, terminal=No
 
 def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
                         terminal: Terminal | None = None, u_init=None, horizon: int | None = None,
-                        max_iter: int = 30, max_halvings: int = 6) -> MPCSolution:
+                        max_iter: int = 30, max_halvings: int = 6,
+                        keep_uncertified: bool = True) -> MPCSolution:
     """The nominal trajectory of the module docstring: an MPCSolution over ``horizon`` steps
     (default ``mpc.N``), with ``info["iterations"]``, ``info["rollout_cost"]`` (J of the last
     accepted inputs), ``info["rollout_costs"]`` (J of the start and of every accepted step) and
     ``info["line_search"]`` (the step sizes taken).  ``u_init`` (k x m, k <= horizon) warm-starts it
     (padded with its last input); default u_ref held.  ``max_iter=0``: no line search, the
-    final QP alone (the tube-MPC over the cells of u_init's rollout)."""
+    final QP alone (the tube-MPC over the cells of u_init's rollout).  ``keep_uncertified=False``:
+    where the final QP fails, it is returned as it is (not ok), without the QP that keeps the
+    accepted inputs as an uncertified trajectory -- for callers that take a certified one only."""
     t_start = time.perf_counter()
     N = mpc.N if horizon is None else int(horizon)
     x0 = np.asarray(x0, float)
@@ -151,7 +154,7 @@ def optimise_trajectory(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
                       terminal_soft=terminal is not None)
     qp_solves += 1
     qp_it += final.qp_iterations
-    if not final.ok:    # keep the accepted inputs and their rollout, with the modes' tube
+    if not final.ok and keep_uncertified:   # keep the accepted inputs and their rollout
         fixed = mpc.solve(x0, modes, terminal, x_ref, u_ref, cell_constraints=False,
                           terminal_soft=terminal is not None)
         qp_solves += 1
@@ -200,7 +203,8 @@ def repair_first_inputs(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, u_init,
         return None
     for j in 2 ** np.arange(max(N - 1, 1).bit_length()):
         cand = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal,
-                                   u_init=np.vstack([s.u_bar[:j], U[j:]]), horizon=N, max_iter=0)
+                                   u_init=np.vstack([s.u_bar[:j], U[j:]]), horizon=N, max_iter=0,
+                                   keep_uncertified=False)
         if cand.status == Status.OPTIMAL:
             cand.info["repaired_inputs"] = int(j)
             return cand
@@ -264,10 +268,12 @@ def sampled_starts(mpc: TubeMPC, x0, locate, allowed, x_ref, u_ref, *, samples: 
 
 def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_ref=None,
                         terminal: Terminal | None = None, u_inits=(None,),
-                        horizon: int | None = None, max_iter: int = 30, **sampling) -> MPCSolution:
+                        horizon: int | None = None, max_iter: int = 30,
+                        keep_uncertified: bool = True, **sampling) -> MPCSolution:
     """``optimise_trajectory`` from each of ``u_inits`` (None: u_ref held) and, with ``sampling``
     (``sampled_starts``' samples/pieces/keep/rng), from the sampled starts; the best by (certified
-    first, then rollout cost).  ``info["starts"]``: how many were optimised."""
+    first, then rollout cost).  ``info["starts"]``: how many were optimised.
+    ``keep_uncertified``: ``optimise_trajectory``'s."""
     t_start = time.perf_counter()
     inits = list(u_inits)
     if sampling.get("samples"):
@@ -275,7 +281,8 @@ def optimise_multistart(mpc: TubeMPC, x0, locate, allowed=None, x_ref=None, u_re
     best = None
     for U in inits:
         s = optimise_trajectory(mpc, x0, locate, allowed, x_ref, u_ref, terminal, u_init=U,
-                                horizon=horizon, max_iter=max_iter)
+                                horizon=horizon, max_iter=max_iter,
+                                keep_uncertified=keep_uncertified)
         if best is None or _rank(s) < _rank(best):
             best = s
     best.info["starts"] = len(inits)
@@ -329,16 +336,16 @@ class TrajectoryTracker:
         self.last_x_pred = None     # the nominal the last step was predicted at
 
     def optimise(self, x0, u_init=None, horizon=None, sample: bool = True,
-                 max_iter: int | None = None) -> MPCSolution:
+                 max_iter: int | None = None, keep_uncertified: bool = True) -> MPCSolution:
         """The trajectory from x0: from ``u_init`` (None: u_ref held) and, with ``sampling`` and
         ``sample``, from the sampled starts too; ``max_iter`` QPs of the line search (default the
-        tracker's)."""
+        tracker's); ``keep_uncertified``: ``optimise_trajectory``'s."""
         sampling = dict(self.sampling, rng=self._rng) if sample and self.sampling.get("samples") \
             else {}
         return optimise_multistart(self.mpc, x0, self.locate, self.allowed, self.x_ref, self.u_ref,
                                    self.terminal, u_inits=(u_init,), horizon=horizon,
                                    max_iter=self.max_iter if max_iter is None else max_iter,
-                                   **sampling)
+                                   keep_uncertified=keep_uncertified, **sampling)
 
     def reoptimise(self, x0, u_init, horizon=None, in_tube: bool = False,
                    route_cost: float | None = None) -> MPCSolution:
@@ -368,7 +375,8 @@ class TrajectoryTracker:
 
         new = None
         if in_tube:
-            new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0)
+            new = self.optimise(x0, u_init=u_init, horizon=horizon, sample=False, max_iter=0,
+                                keep_uncertified=False)     # taken only where certified
             if new.status == Status.OPTIMAL:
                 return new
             repaired = self.repair(x0, u_init, horizon)
