@@ -668,3 +668,35 @@ def test_per_step_products_equal_a_product_per_row():
     rows, mats = rng.standard_normal((counts.sum(), 3)), rng.standard_normal((counts.size, 3, 7))
     want = np.stack([rows[r] @ mats[rstep[r]] for r in range(rows.shape[0])])
     assert np.allclose(_PerStep(rstep, counts).product(rows, mats), want, rtol=0, atol=1e-12)
+
+
+def test_a_solve_depends_on_its_qp_alone_not_on_what_was_built_or_solved_before():
+    """Reproducibility under caching: (1) a DAQP workspace's solve equals a fresh workspace's
+    first solve bit for bit, whatever it solved before; (2) a sequence's condensed QP built after
+    a longer sequence it prefixes (its recursion sliced from the cache) equals the one built
+    from an empty cache bit for bit (a matrix product's rounding depends on its width)."""
+    rng = np.random.default_rng(3)
+    L = rng.standard_normal((8, 8))
+    H, A = L @ L.T + 8 * np.eye(8), rng.standard_normal((30, 8))
+    f1, f2, b = rng.standard_normal(8), rng.standard_normal(8), rng.uniform(0.5, 2.0, 30)
+    lb, ub = -3 * np.ones(8), 3 * np.ones(8)
+    first = DenseQP(H, A).solve(f1, b, lb, ub)
+    used = DenseQP(H, A)
+    used.solve(f2, 0.9 * b, lb, ub)
+    assert first.status == "optimal" and np.array_equal(used.solve(f1, b, lb, ub).x, first.x)
+
+    modes = pwa_cells()
+    seq = [modes[k] for k in rng.integers(0, len(modes), 12)]
+    K = robust_gain(modes[0].A, modes[0].B, 10 * np.eye(2), np.eye(1), 1.0).K
+
+    def mpc():
+        return TubeMPC(np.eye(2), 0.1 * np.eye(1), horizon=12, x_low=[-2, -1.5], x_high=[2, 1.5],
+                       u_low=[-1.0], u_high=[1.0], w_bound=[0.01, 0.02], gain=K)
+
+    fresh = mpc()._problem(seq[:5], None, True, False)
+    cached = mpc()
+    cached._problem(seq, None, True, False)
+    again = cached._problem(seq[:5], None, True, False)
+    for name in ("S2", "T2", "d2", "G", "Gx", "g_t0", "Mall", "lb0", "ub0", "box0"):
+        assert np.array_equal(getattr(again, name), getattr(fresh, name)), name
+    assert np.array_equal(again.qp.H, fresh.qp.H)

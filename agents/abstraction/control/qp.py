@@ -387,10 +387,11 @@ class DenseQP:
                     self._oneshot = True
                     return solve_qp(self.H, f, self.A, b, lb, ub, solver="daqp")
                 self._model = model
-            else:
-                # cold start (empty active set) every solve: DAQP 0.11's warm start from the
-                # previous active set was measured to report "optimal" for an infeasible QP
-                self._model.update(f=f, bupper=bupper, blower=blower, sense=self._sense.copy())
+            # cold start (empty active set) every solve: DAQP 0.11's warm start from the previous
+            # active set was measured to report "optimal" for an infeasible QP.  The first solve
+            # goes through update too: a solve right after setup differs from one after update
+            # in the last bits, and a result must not depend on whether the QP was cached
+            self._model.update(f=f, bupper=bupper, blower=blower, sense=self._sense.copy())
             x, fval, flag, info = self._model.solve()
         except Exception as exc:  # solver crashed: report, never propagate
             self._model = None
