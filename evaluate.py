@@ -25,7 +25,8 @@ Definitions used in the tables:
   nominal the controller predicted for step k one step earlier) over all steps of all episodes;
   "max" and "mean" of its absolute value, "var" of the signed error;
 * success: see agents/evaluation.py (reach without violation; for hold tasks also in the target
-  at the last step); violation rate: episodes with any constraint violation;
+  at the last step); violation rate: episodes with any constraint violation; hold rate (hold
+  tasks): steps in the target after it was first reached, with the episodes that left it;
 * tube containment: steps whose measured state lies in the tube cross-section predicted for it;
 * model validity: steps whose real (x, u) lies in the cell used for the prediction.
 
@@ -504,13 +505,15 @@ def evaluate_pendulum(args, out_dir):
     res["_comparison"] = _comparison_data(_variant(seeds_out, f"{0.05}/uniform"))
     paper = get_benchmark("pendulum").paper_table
     header = ["w_max", "tube", "ours mean |dtheta| [deg]", "ours var [deg^2]", "ours max [deg]",
-              "paper mean", "paper var", "paper max", "success rate", "tube containment"]
+              "paper mean", "paper var", "paper max", "success rate", "hold rate",
+              "tube containment"]
     rows = []
     for level in PENDULUM_LEVELS:
         d, p = per_level[str(level)], paper[str(level)]
         e = d["theta_error_deg"]
         rows.append([level, p["tube"], e.get("mean"), e.get("var"), e.get("max"), p["mean"], p["var"],
-                     p["max"], d["summary"]["success_rate"], d["summary"]["tube_containment_rate"]])
+                     p["max"], d["summary"]["success_rate"], d["summary"].get("hold_rate"),
+                     d["summary"]["tube_containment_rate"]])
     text = _write_table(out_dir, "Table 3 (pendulum, 0 -> 45 deg): angular error, real minus nominal",
                         header, rows)
     text += "\n\n" + _append_rates(out_dir, res)

@@ -10,6 +10,11 @@ Success is defined per task kind and written into every record:
 * ``"reach"`` (vehicle): the target region is entered with no constraint violation before it;
 * ``"reach_and_hold"`` (pendulum, leg): the target is reached, the state is inside it at the last
   step, and no violation happened.
+
+Success of a hold task looks at the last step only, so a hold that leaves the target and comes
+back (a limit cycle around a target edge) succeeds where the last step falls inside. Every hold
+record therefore also has ``hold_rate``: the fraction of the steps after the target was first
+reached at which the state was inside it (None for reach tasks and episodes that never reach).
 """
 from __future__ import annotations
 
@@ -41,6 +46,7 @@ class EpisodeRecord:
     actions: np.ndarray = field(repr=False, default=None)
     agent_log: list = field(repr=False, default_factory=list)
     start_ms: float | None = None      # the agent's start_episode (planning before step 1), if any
+    hold_rate: float | None = None     # hold tasks: steps in the target after first reaching it
 
     def summary(self) -> dict:
         """JSON-able summary (no trajectories)."""
@@ -62,6 +68,7 @@ class EpisodeRecord:
             "return": self.episode_return,
             "controller_ms_median": float(np.median(self.controller_ms)) if self.controller_ms else None,
             "start_ms": self.start_ms,
+            "hold_rate": self.hold_rate,
             # the agent's per-step certification (abstraction agent; None for the RL baselines)
             "certified_step_rate": float(np.mean([bool(s["certified"]) for s in self.agent_log]))
             if self.agent_log and all("certified" in s for s in self.agent_log) else None,
@@ -106,6 +113,7 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
     state, episode_start = None, True
     in_target = bool(info.get("is_success", False))
     steps = 0
+    held = after = 0                    # steps in the target, steps after first reaching it
     while True:
         t0 = time.perf_counter()
         action, state = agent.predict(obs, state=state, episode_start=episode_start, deterministic=True)
@@ -125,6 +133,9 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
             kinds.append(str(info.get("violation")))
             if first_violation_step is None:
                 first_violation_step = steps
+        if reached:
+            after += 1
+            held += in_target
         if in_target and not reached:
             reached = first_violation_step is None
             if reached:
@@ -143,4 +154,5 @@ def run_episode(env, agent, seed: int, initial_state=None, success_kind: str = "
         first_violation_step=first_violation_step,
         time_to_target_s=time_to_target, control_effort=effort, episode_return=ret,
         controller_ms=ms, states=np.array(states), actions=np.array(actions), agent_log=log,
-        start_ms=start_ms)
+        start_ms=start_ms,
+        hold_rate=held / after if success_kind == "reach_and_hold" and after else None)

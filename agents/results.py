@@ -39,6 +39,15 @@ def _step_rates(logs):
     }
 
 
+def _hold_rates(episodes) -> dict:
+    """``hold_rate``: the episodes' ``hold_rate`` (``agents.evaluation``) averaged over the
+    episodes that reached the target; ``episodes_leaving_target``: how many of them had the
+    state outside the target at some step after reaching it. Empty for reach tasks."""
+    rates = [e["hold_rate"] for e in episodes if e.get("hold_rate") is not None]
+    return {"hold_rate": float(np.mean(rates)),
+            "episodes_leaving_target": int(sum(r < 1.0 for r in rates))} if rates else {}
+
+
 def _start_times(episodes) -> dict:
     """The planning before an episode's first step (``AbstractionAgent.start_episode``, with the
     system at rest in its initial state), median and max over the episodes in ms; none where
@@ -115,6 +124,9 @@ def summarise(benchmark, seeds_out, preset_name, extra=None):
                                       + [False] * sum("failed" in s for s in seeds_out)))
         if eps or failures else 0.0,
         "violation_rate": float(np.mean([e["violation"] for e in eps])) if eps else None,
+        # hold tasks: steps in the target after it was first reached, over all such steps, and
+        # the episodes that left it after reaching it (success looks at the last step only)
+        **_hold_rates(eps),
         "failures": failures,
         **rates,
         "samples": ok[0]["report"]["samples"] if ok else None,
@@ -219,10 +231,10 @@ def _fmt(v):
 
 
 def _rates_rows(res):
-    keys = ("success_rate", "violation_rate", "tube_containment_rate", "model_validity_rate",
-            "certified_step_rate", "uncertified_step_rate", "best_effort_rate", "saturation_rate",
-            "qp_fallback_rate")
-    rows = [[k, res.get(k)] for k in keys]
+    keys = ("success_rate", "violation_rate", "hold_rate", "episodes_leaving_target",
+            "tube_containment_rate", "model_validity_rate", "certified_step_rate",
+            "uncertified_step_rate", "best_effort_rate", "saturation_rate", "qp_fallback_rate")
+    rows = [[k, res.get(k)] for k in keys if k in res or not k.startswith(("hold", "episodes_"))]
     d = res["diagnosis"]
     rows += [["pre-flight: certifiable seeds", f"{d['certifiable_seeds']}/{d['seeds']}"]]
     rows += [["eps coverage, closed loop", res["epsilon_closed_loop"]["coverage"]]]

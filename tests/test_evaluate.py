@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import evaluate
@@ -214,3 +215,37 @@ def test_agent_config_overrides_reach_the_units_and_bad_keys_are_named(capsys):
         with pytest.raises(SystemExit):
             evaluate.parse_args(["--benchmark", "vehicle", "--agent-config", bad])
     assert "horizn" in capsys.readouterr().err
+
+
+def test_a_hold_that_leaves_the_target_and_returns_succeeds_but_its_hold_rate_says_so():
+    """Success of a hold task looks at the last step; ``hold_rate`` counts the steps in the
+    target after it was first reached (the reaching step excluded), and ``summarise`` reports
+    its mean and the episodes that left the target after reaching it."""
+    from types import SimpleNamespace
+
+    from agents.evaluation import run_episode
+
+    inside = [False, False, True, True, False, True, True]
+
+    class Scripted:
+        unwrapped = SimpleNamespace(task=SimpleNamespace(dt=0.1))
+
+        def reset(self, seed=None, options=None):
+            self.t = 0
+            return np.zeros(1), {}
+
+        def step(self, action):
+            self.t += 1
+            return np.zeros(1), 0.0, False, self.t == len(inside), {"is_success": inside[self.t - 1]}
+
+    agent = SimpleNamespace(predict=lambda obs, **kw: (np.zeros(1), None))
+    hold = run_episode(Scripted(), agent, seed=0, success_kind="reach_and_hold")
+    assert hold.success and hold.time_to_target_s == pytest.approx(0.3)
+    assert hold.hold_rate == pytest.approx(3 / 4) and hold.summary()["hold_rate"] == hold.hold_rate
+    assert run_episode(Scripted(), agent, seed=0, success_kind="reach").hold_rate is None
+    kept, left = _seed_out(0, "reached", "ok", True), _seed_out(1, "reached", "ok", True)
+    kept["episodes"][0]["hold_rate"], left["episodes"][0]["hold_rate"] = 1.0, 0.5
+    res = evaluate.summarise("leg", [kept, left], "quick")
+    assert res["hold_rate"] == pytest.approx(0.75) and res["episodes_leaving_target"] == 1
+    assert "hold_rate" not in evaluate.summarise("vehicle", [_seed_out(0, "reached", "ok", True)],
+                                                 "quick")
