@@ -331,3 +331,28 @@ def test_a_sound_plan_goes_on_where_the_new_one_is_not_solved_as_posed(sound, sp
         assert np.allclose(u, plan.u_bar[1] - ctrl._gain(mode) @ (x - plan.x_bar[1]))
     else:
         assert info.status == "short_horizon" and not info.certified
+
+
+def test_reinit_cheaper_takes_the_measured_state_plan_only_where_it_costs_less():
+    """reinit="cheaper": where the propagated nominal's plan is solved as posed, the plan from the
+    measured state (E_0 = {0}) is solved too and taken where its cost J is lower; otherwise the
+    propagated nominal goes on (and K_e acts on the error)."""
+    mode, mpc = make(N=12)
+    ctrl = HybridController(mpc, reinit="cheaper")
+    ctrl.set_transition(modes=[mode], x_ref=[0.5, 0.0])
+    x = np.array([0.3, 0.0])
+    _, first = ctrl.step(x)
+    assert first.reinitialised and first.certified
+    # measured inside the tube, farther from the reference: its plan costs more, the
+    # propagated nominal goes on; nearer to it: its plan costs less and is taken
+    for side, taken in ((-1.0, False), (1.0, True)):
+        x_bar, E = ctrl.x_bar.copy(), ctrl.E
+        x = x_bar + side * np.sign(0.5 - x_bar[0]) * np.array([0.9, 0.0]) * ctrl._error_box()
+        prop = mpc.solve(x_bar, [mode] * 12, None, x_ref=[0.5, 0.0], error_set=E)
+        fresh = mpc.solve(x, [mode] * 12, None, x_ref=[0.5, 0.0])
+        assert prop.status == fresh.status == "optimal" and (fresh.cost < prop.cost) == taken
+        _, info = ctrl.step(x)
+        assert info.status == "optimal" and info.certified and info.reinitialised == taken
+        assert np.allclose(info.x_bar, x if taken else x_bar)
+    with pytest.raises(ValueError, match="cheaper"):
+        HybridController(mpc, reinit="never")

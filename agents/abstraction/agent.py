@@ -23,9 +23,10 @@ Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
 7. **control** -- ``HybridController``: tube-MPC over a mode sequence (every predicted step uses
    the affine map of its own cell and stays in it; barrier cells are never used) plus the per-cell
    minimax error gain, u = u_bar - K_e (x - x_bar) (eqs. 31, 45). Two schemes (``config``):
-   ``reinit="tube_exit", tighten="all"`` (pendulum): the nominal is propagated, the real state is
-   kept in its tube by K_e, and every cell row is tightened, so the real (x, u) stays in the
-   nominal's cell; ``reinit="always", tighten="safety"`` (vehicle, Chisci et al. 2001): the
+   ``reinit="tube_exit"`` or ``"cheaper"``, ``tighten="all"`` (pendulum): the nominal is
+   propagated (re-initialised on tube exit, and with "cheaper" where the plan from the measured
+   state costs less), the real state is kept in its tube by K_e, and every cell row is
+   tightened, so the real (x, u) stays in the nominal's cell; ``reinit="always", tighten="safety"`` (vehicle, Chisci et al. 2001): the
    nominal restarts at the measured state each step, so the applied pair is the nominal's step-0
    pair (in its cell by construction), and only safety rows (domain walls, bordering obstacle
    faces) are tightened -- needed where the one-step model error is a large part of a cell.

@@ -131,7 +131,9 @@ class ControlConfig:
                                         # (AbstractionAgent.warm_up)
     warm_up_runs: int = 0               # warm-up: runs more per start, disturbed in W (the
                                         # leg's preset: 4; docs/experiments.md)
-    reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" | "always"
+    reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" |
+                                        # "always" | "cheaper" (also where that plan costs less;
+                                        # control/controller.py)
     tube: str = "stagewise"             # the MPC's error sets: "stagewise" E_{i+1} = A_K E_i + W |
                                         # "one_step" E_i = W (reinit="always": certifies the next
                                         # step only; control/tube_mpc.py)
@@ -309,8 +311,13 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
     "pendulum": {
         "paper": _config(samples=1000, hidden=(16,), target="acceleration", **_PAPER_TRAINING,
                          tracking="target", horizon=20, q_weights=(1.0, 0.01), **_PENDULUM_GAIN),
+        # the propagated nominal, re-initialised also where the plan from the measured state
+        # costs less (reinit="cheaper"): with re-initialisation on tube exit alone (the paper's
+        # scheme, kept in "paper" and "quick") the hold cycled out of the target in 37 of 240
+        # episodes over 20 seeds, with it in 15 (240/240 success); re-solved every step, seed 9
+        # stalled short of the target in 8 episodes (docs/experiments.md)
         "default": _config(samples=1000, hidden=(16,), target="delta", tracking="target",
-                           horizon=20, q_weights=(1.0, 0.01),
+                           horizon=20, q_weights=(1.0, 0.01), reinit="cheaper",
                            train_options={"epochs": 800, "batch_size": 32, "lr": 3e-3},
                            **_PENDULUM_GAIN),
         "quick": _config(samples=1000, hidden=(16,), target="delta", tracking="target",

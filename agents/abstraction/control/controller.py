@@ -13,7 +13,11 @@ Scheme (tube-MPC with a propagated nominal):
   tube's interval hull (|x - x_bar| > half-width + tol: the model error exceeded W), when the QP
   from the propagated nominal fails, or is not solved as posed (a shortened horizon, relaxed)
   while the one from the measured state is, or every step with ``reinit="always"``
-  (Chisci-style).
+  (Chisci-style).  With ``reinit="cheaper"`` the plan from the measured state is also solved
+  where the propagated nominal's is solved as posed, and taken where its cost J (33) is lower
+  (both are certified from their own start, x in x_bar + E: the choice of the initial nominal
+  among two, as the tube-MPC of Mayne et al. 2005 optimises it); K_e acts where the propagated
+  nominal goes on.
 * Fallback when the QP fails after re-initialisation: the previous plan shifted by one step
   (status FALLBACK_SHIFTED); when it is used up, the best-effort mode (``best_effort``: MPCs of the
   same weights, tried in turn, e.g. with the one-step margin W on the domain and the guards, then
@@ -90,7 +94,7 @@ class HybridController:
 
     mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
-    MPC's).  reinit: "tube_exit" | "always".  max_generators: order of the tracked error zonotope.
+    MPC's).  reinit: "tube_exit" | "always" | "cheaper" (module docstring).  max_generators: order of the tracked error zonotope.
     best_effort: TubeMPCs (the same weights and boxes; a one-step tube or none) for the best-effort
     mode, tried in turn, or None (module docstring). predict: the model x+ = f(x, u) (the
     network), with which the best-effort input is checked one step ahead against the domain.
@@ -122,8 +126,8 @@ class HybridController:
             if H.shape != (h.size, mpc.n) or not (np.isfinite(H).all() and np.isfinite(h).all()):
                 raise ValueError(f"an obstacle must be finite (H, h) with H of shape (k, {mpc.n}) "
                                  f"and h of k entries, got {H.shape} and {h.shape}")
-        if reinit not in ("tube_exit", "always"):
-            raise ValueError(f"reinit must be 'tube_exit' or 'always', got {reinit!r}")
+        if reinit not in ("tube_exit", "always", "cheaper"):
+            raise ValueError(f"reinit must be 'tube_exit', 'always' or 'cheaper', got {reinit!r}")
         if mpc.deviation is not None and reinit != "always":
             raise ValueError("a tube with the network-deviation bound starts from E_0 = {0}: it "
                              f"needs reinit='always', got {reinit!r}")
@@ -339,6 +343,16 @@ class HybridController:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
             fresh = self._solve(self.x_bar)
             if fresh.status == Status.OPTIMAL or not sol.ok:
+                sol, reinit = fresh, True
+            else:
+                self.x_bar, self.E = x_bar_prop, E_prop
+        elif self.reinit == "cheaper" and not reinit:
+            # the propagated nominal's plan, solved as posed, against the plan from the measured
+            # state with E_0 = {0} (certified from its own start too): the cheaper one is taken
+            x_bar_prop, E_prop = self.x_bar, self.E
+            self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
+            fresh = self._solve(self.x_bar)
+            if fresh.status == Status.OPTIMAL and fresh.cost < sol.cost:
                 sol, reinit = fresh, True
             else:
                 self.x_bar, self.E = x_bar_prop, E_prop
