@@ -231,10 +231,11 @@ def _fmt(v):
 
 
 def _rates_rows(res):
-    keys = ("success_rate", "violation_rate", "hold_rate", "episodes_leaving_target",
-            "tube_containment_rate", "model_validity_rate", "certified_step_rate",
-            "uncertified_step_rate", "best_effort_rate", "saturation_rate", "qp_fallback_rate")
-    rows = [[k, res.get(k)] for k in keys if k in res or not k.startswith(("hold", "episodes_"))]
+    hold = ("hold_rate", "episodes_leaving_target") if "hold_rate" in res else ()   # hold tasks
+    keys = ("success_rate", "violation_rate", *hold, "tube_containment_rate",
+            "model_validity_rate", "certified_step_rate", "uncertified_step_rate",
+            "best_effort_rate", "saturation_rate", "qp_fallback_rate")
+    rows = [[k, res.get(k)] for k in keys]
     d = res["diagnosis"]
     rows += [["pre-flight: certifiable seeds", f"{d['certifiable_seeds']}/{d['seeds']}"]]
     rows += [["eps coverage, closed loop", res["epsilon_closed_loop"]["coverage"]]]

@@ -26,10 +26,11 @@ Pipeline of ``learn(seed)`` (DESIGN.md "Data flow"):
    ``reinit="tube_exit"`` or ``"cheaper"``, ``tighten="all"`` (pendulum): the nominal is
    propagated (re-initialised on tube exit, and with "cheaper" where the plan from the measured
    state costs less), the real state is kept in its tube by K_e, and every cell row is
-   tightened, so the real (x, u) stays in the nominal's cell; ``reinit="always", tighten="safety"`` (vehicle, Chisci et al. 2001): the
-   nominal restarts at the measured state each step, so the applied pair is the nominal's step-0
-   pair (in its cell by construction), and only safety rows (domain walls, bordering obstacle
-   faces) are tightened -- needed where the one-step model error is a large part of a cell.
+   tightened, so the real (x, u) stays in the nominal's cell; ``reinit="always",
+   tighten="safety"`` (vehicle, Chisci et al. 2001): the nominal restarts at the measured state
+   each step, so the applied pair is the nominal's step-0 pair (in its cell by construction), and
+   only safety rows (domain walls, bordering obstacle faces) are tightened -- needed where the
+   one-step model error is a large part of a cell.
 
 Tracking (``config.tracking``): "target" tracks the target region's centre with the model's
 holding input; "waypoints" tracks, in turn, the free regions the plan passes through (cells

@@ -94,7 +94,8 @@ class HybridController:
 
     mpc: a TubeMPC.  gain: K_e (m x n) or callable mode -> K_e; default the MPC's own gain (the
     tube is computed with it, so they should agree).  u_low/u_high: saturation box (default the
-    MPC's).  reinit: "tube_exit" | "always" | "cheaper" (module docstring).  max_generators: order of the tracked error zonotope.
+    MPC's).  reinit: "tube_exit" | "always" | "cheaper" (module docstring).  max_generators:
+    order of the tracked error zonotope.
     best_effort: TubeMPCs (the same weights and boxes; a one-step tube or none) for the best-effort
     mode, tried in turn, or None (module docstring). predict: the model x+ = f(x, u) (the
     network), with which the best-effort input is checked one step ahead against the domain.
