@@ -336,24 +336,20 @@ class HybridController:
         if reinit:
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
         sol = self._solve(self.x_bar, shifted=not reinit)
-        if sol.status != Status.OPTIMAL and not reinit:
-            # the propagated nominal's problem failed or was not solved as posed (a shortened
-            # horizon, relaxed): re-solved from the measured state with E_0 = {0} it may be; the
-            # propagated solution is kept where that is no better
+        # the plan from the measured state with E_0 = {0} (certified from its own start too),
+        # against the propagated nominal's: where that failed or was not solved as posed (a
+        # shortened horizon, relaxed), taken if solved as posed (or if the propagated one failed);
+        # with reinit="cheaper", where that was solved as posed, taken if its cost is lower
+        challenge = not reinit and (sol.status != Status.OPTIMAL or self.reinit == "cheaper")
+        if challenge:
             x_bar_prop, E_prop = self.x_bar, self.E
             self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
             fresh = self._solve(self.x_bar)
-            if fresh.status == Status.OPTIMAL or not sol.ok:
-                sol, reinit = fresh, True
+            if sol.status != Status.OPTIMAL:
+                better = fresh.status == Status.OPTIMAL or not sol.ok
             else:
-                self.x_bar, self.E = x_bar_prop, E_prop
-        elif self.reinit == "cheaper" and not reinit:
-            # the propagated nominal's plan, solved as posed, against the plan from the measured
-            # state with E_0 = {0} (certified from its own start too): the cheaper one is taken
-            x_bar_prop, E_prop = self.x_bar, self.E
-            self.x_bar, self.E = x.copy(), np.zeros((self.mpc.n, 0))
-            fresh = self._solve(self.x_bar)
-            if fresh.status == Status.OPTIMAL and fresh.cost < sol.cost:
+                better = fresh.status == Status.OPTIMAL and fresh.cost < sol.cost
+            if better:
                 sol, reinit = fresh, True
             else:
                 self.x_bar, self.E = x_bar_prop, E_prop
