@@ -620,6 +620,14 @@ def test_the_damped_iteration_settles_where_the_undamped_one_alternates():
             undamped = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False,
                                           max_iter=8)
             assert undamped.mode_iterations == 8        # it does not settle
+            # the cycle skipped (shortcuts on) ends where the full iteration does, either parity
+            for k in (7, 8):
+                full = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, shortcut=False,
+                                          max_iter=k)
+                fast = mpc.solve_sequence(x, locate, x_ref=goal, u_init=u0, max_iter=k)
+                assert [m.key for m in fast.modes] == [m.key for m in full.modes]
+                assert fast.status == full.status and np.array_equal(fast.u_bar, full.u_bar)
+                assert fast.qp_solves < full.qp_solves
     with pytest.raises(ValueError, match="damping"):
         mpc.solve_sequence(x, locate, x_ref=goal, damping=0.0)
     from agents.abstraction.control.controller import HybridController

@@ -98,7 +98,11 @@ row: the nominal could then pass within the tube's width of the obstacle; a roll
 disallowed cell then keeps the last allowed mode for the rest of the horizon
 (``rollout_modes``).  Shortcut (same result, one QP): the final QP of the initial modes is solved
 first; when none of the rows the iteration's QP lacks is active at its solution and its rollout
-keeps the modes, it is what the iteration would return (see ``solve_sequence``).
+keeps the modes, it is what the iteration would return (see ``solve_sequence``).  Cycles (same
+result, fewer QPs): undamped, each iteration is a function of its modes and span alone (a QP's
+solution depends on its data alone, ``qp.DenseQP``), so where those return to an earlier
+iteration's the rest repeats with that period, and the modes the last iteration would give are
+taken from the cycle (on the leg's approach most steps alternate between two sequences).
 """
 from __future__ import annotations
 
@@ -748,8 +752,8 @@ class TubeMPC:
                        damping: float = 1.0, reference_tail: bool = False) -> MPCSolution:
         """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
         previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
-        gives no allowed mode.  ``shortcut=False``: never take the shortcut (same result, more
-        QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward each QP's inputs
+        gives no allowed mode.  ``shortcut=False``: never take the shortcut or skip a cycle (same
+        result, more QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward each QP's inputs
         from its second QP on (1: undamped).  ``reference_tail``: the repair also tries a prefix
         followed by the cells of u_ref held (for a nominal re-solved from the measured state
         every step, where the tail only shows that the state can be brought to rest; a
@@ -799,7 +803,20 @@ class TubeMPC:
                     return fast
         it, same, k_it = 0, False, N        # k_it: the steps the iteration's QPs span
         U_prev = U                          # the inputs the modes were rolled out from
-        for it in range(1, max_iter + 1):
+        visited, history = {}, []           # undamped: (modes' keys, span) -> the iteration
+        for it in range(1, max_iter + 1):   # after which they held; and each one's modes
+            if damping == 1.0 and shortcut:
+                # the state before this iteration is the one after iteration it - 1; where it
+                # was seen after iteration j, iterations j+1.. repeat with period it - 1 - j,
+                # and the last one (max_iter) ends where iteration j + (max_iter - j) mod p did
+                state = (tuple(mode_key(md) for md in modes), k_it)
+                j = visited.get(state)
+                if j is not None:
+                    modes = history[j + (max_iter - j) % (it - 1 - j)]
+                    it = max_iter
+                    break
+                visited[state] = it - 1
+                history.append(modes)
             s = self.solve(x0, modes[:k_it], terminal, x_ref, u_ref, error_set,
                            cell_constraints=False, terminal_soft=terminal is not None)
             qp_solves += 1; qp_it += s.qp_iterations
