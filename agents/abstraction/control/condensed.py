@@ -323,7 +323,8 @@ class Recursions:
         one_step = mpc.tube == "one_step"
         deviation = None if one_step else mpc.deviation
         ones = np.ones(Nt * n)
-        diag = np.arange(n)
+        cols = PW.shape[2]
+        diag = np.arange(n) * (cols + 1)    # W_i's diagonal block at (row (i+1) n, column k)
         for i in range(start, Nt):
             Ac, B, AK, rows = mpc.step_data(modes[i])
             np.matmul(Ac, Mr[i], out=Mr[i + 1])
@@ -335,4 +336,4 @@ class Recursions:
                 GK, active, margin = rows
                 dev[i] = deviation.from_support(active, margin, np.abs(GK @ PW[i, :, n:k]) @ ones[:k - n])
                 w = mpc.eps + dev[i]
-            flat[((i + 1) * n + diag) * PW.shape[2] + k + diag] = w    # W_i's diagonal block
+            flat[(i + 1) * n * cols + k + diag] = w
