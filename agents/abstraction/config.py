@@ -121,8 +121,10 @@ class ControlConfig:
                                         # "trajectory" with its horizon found
                                         # (agents.abstraction.identify)
     mode_iterations: int = 5            # most QPs of the mode-sequence iteration per step
-                                        # (control/tube_mpc.py, solve_sequence; 3 is faster, but
-                                        # the vehicle then reached in 38 of 40 episodes, not 39:
+                                        # (control/tube_mpc.py, solve_sequence; fewer are faster:
+                                        # the leg's preset 1, the pendulum's 2; on the vehicle 2
+                                        # held the tube on 99.84 % of the steps over 20 seeds, not
+                                        # 99.97 %, and its p99 rose 22.9 -> 29.2 ms:
                                         # docs/experiments.md)
     iteration_damping: float = 1.0      # the mode-sequence iteration's step toward each QP's
                                         # inputs from its second QP on (1: undamped; in (0, 1])
@@ -315,9 +317,12 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         # costs less (reinit="cheaper"): with re-initialisation on tube exit alone (the paper's
         # scheme, kept in "paper" and "quick") the hold cycled out of the target in 37 of 240
         # episodes over 20 seeds, with it in 15 (240/240 success); re-solved every step, seed 9
-        # stalled short of the target in 8 episodes (docs/experiments.md)
+        # stalled short of the target in 8 episodes (docs/experiments.md). Two QPs of the
+        # mode-sequence iteration a step, not 5: over 20 seeds 1 episode left the target, not 15,
+        # and the controller's p99 was 6.7 ms, not 8.2 (with 1: 15 left, 5.8 ms)
         "default": _config(samples=1000, hidden=(16,), target="delta", tracking="target",
                            horizon=20, q_weights=(1.0, 0.01), reinit="cheaper",
+                           mode_iterations=2,
                            train_options={"epochs": 800, "batch_size": 32, "lr": 3e-3},
                            **_PENDULUM_GAIN),
         "quick": _config(samples=1000, hidden=(16,), target="delta", tracking="target",
@@ -332,8 +337,11 @@ PRESETS: dict[str, dict[str, AgentConfig]] = {
         # default: uniform joint-state samples on the task's knee branch (na_envs.leg
         # JOINT_SAMPLING_BOX): the Cartesian dynamics are a function there (one branch, away from
         # the fold q2 = 0), so the model error - the tube's W - drops below the input authority.
+        # One QP of the mode-sequence iteration a step (the iteration goes on across steps from
+        # the last plan's inputs): over 20 seeds as certified and successful as with 5, the
+        # controller's p99 8.8 ms, not 12.5 (docs/experiments.md)
         "default": _config(samples=8000, data="uniform", hidden=(40,), target="acceleration",
-                           **_LEG_CONTROL),
+                           **{**_LEG_CONTROL, "mode_iterations": 1}),
         "quick": _config(samples=3000, data="uniform", hidden=(24,), target="acceleration",
                          train_options={"epochs": 1500}, **_LEG_CONTROL),
     },
