@@ -122,9 +122,9 @@ class ControlConfig:
                                         # (agents.abstraction.identify)
     mode_iterations: int = 5            # most QPs of the mode-sequence iteration per step
                                         # (control/tube_mpc.py, solve_sequence; fewer are faster:
-                                        # the leg's preset 1, the pendulum's 2; on the vehicle 2
-                                        # held the tube on 99.84 % of the steps over 20 seeds, not
-                                        # 99.97 %, and its p99 rose 22.9 -> 29.2 ms:
+                                        # the leg's default preset 1, the pendulum's 2; on the
+                                        # vehicle 2 held the tube on 99.84 % of the steps over 20
+                                        # seeds, not 99.97 %, and its p99 rose 22.9 -> 29.2 ms:
                                         # docs/experiments.md)
     iteration_damping: float = 1.0      # the mode-sequence iteration's step toward each QP's
                                         # inputs from its second QP on (1: undamped; in (0, 1])

@@ -752,9 +752,9 @@ class TubeMPC:
                        damping: float = 1.0, reference_tail: bool = False) -> MPCSolution:
         """Mode-sequence iteration (module docstring).  ``u_init``: (N, m) initial inputs (e.g. the
         previous plan shifted); default u_ref repeated.  ``current_mode`` is used when locate(z_0)
-        gives no allowed mode.  ``shortcut=False``: never take the shortcut or skip a cycle (same
-        result, more QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward each QP's inputs
-        from its second QP on (1: undamped).  ``reference_tail``: the repair also tries a prefix
+        gives no allowed mode.  ``shortcut=False``: never take the shortcut or skip a cycle
+        (same result, more QPs; for checks).  ``damping`` in (0, 1]: the iteration's step toward
+        each QP's inputs from its second QP on (1: undamped).  ``reference_tail``: the repair also tries a prefix
         followed by the cells of u_ref held (for a nominal re-solved from the measured state
         every step, where the tail only shows that the state can be brought to rest; a
         propagated nominal follows its plan, and a tail at rest stalled the pendulum below its
@@ -803,8 +803,10 @@ class TubeMPC:
                     return fast
         it, same, k_it = 0, False, N        # k_it: the steps the iteration's QPs span
         U_prev = U                          # the inputs the modes were rolled out from
-        visited, history = {}, []           # undamped: (modes' keys, span) -> the iteration
-        for it in range(1, max_iter + 1):   # after which they held; and each one's modes
+        # undamped, the cycle skip (module docstring): each (modes' keys, span) seen -> the
+        # iteration after which it held, and each iteration's modes
+        visited, history = {}, []
+        for it in range(1, max_iter + 1):
             if damping == 1.0 and shortcut:
                 # the state before this iteration is the one after iteration it - 1; where it
                 # was seen after iteration j, iterations j+1.. repeat with period it - 1 - j,
