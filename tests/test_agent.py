@@ -186,6 +186,49 @@ def test_disturbed_warm_up_runs_with_trajectory_tracking_keep_the_trajectory_and
     np.testing.assert_array_equal(actions[0], actions[2])
 
 
+def test_an_episode_start_collects_cyclic_garbage_and_freezes_the_live_objects(pendulum_agent):
+    """With control.gc_freeze (the default) an episode's start collects the cyclic garbage, the
+    objects frozen at the last start included, and freezes the live ones (so no step's collection
+    traverses the cell complex and the caches); without it the collector is left alone. The
+    actions are the same either way."""
+    import gc
+    import weakref
+
+    env, agent, _ = pendulum_agent
+
+    class Node:
+        pass
+
+    def garbage_cycle():
+        a, b = Node(), Node()
+        a.other, b.other = b, a
+        return weakref.ref(a)
+
+    x0 = np.asarray(env.unwrapped.task.initial_state, float)
+    gc.unfreeze()
+    frozen_cycle = garbage_cycle()
+    gc.freeze()                                  # a cycle frozen before the start, then dropped
+    new_cycle = garbage_cycle()
+    gc.disable()                                 # no automatic collection meanwhile
+    try:
+        agent.start_episode(x0)
+        assert frozen_cycle() is None and new_cycle() is None
+        assert gc.get_freeze_count() > 0
+        u_frozen = [agent.predict(x0 + d, episode_start=d == 0)[0] for d in (0.0, 0.01, 0.02)]
+        gc.unfreeze()
+        agent.config = agent.config.replace(gc_freeze=False)
+        kept = garbage_cycle()
+        agent.start_episode(x0)
+        assert gc.get_freeze_count() == 0 and kept() is not None
+        u_plain = [agent.predict(x0 + d, episode_start=d == 0)[0] for d in (0.0, 0.01, 0.02)]
+    finally:
+        agent.config = agent.config.replace(gc_freeze=True)
+        gc.enable()
+        gc.unfreeze()
+        gc.collect()
+    np.testing.assert_array_equal(u_frozen, u_plain)
+
+
 def test_start_episode_plans_before_the_first_step_and_changes_no_action():
     """start_episode(x0) optimises the trajectory from x0 before the first step; predict at x0
     with episode_start then goes on from it (no second start), at another state it plans anew.

@@ -95,6 +95,7 @@ from .planning.route import WaypointRoute
 from .planning.search import shortest_path
 from .control.trajectory import TrajectoryTracker
 from .threads import one_blas_thread
+from .collector import collect_and_freeze
 from .control.tube_mpc import MPCSolution, TubeMPC
 
 PLANNERS = ("exact", "bco", "bco_guided", "none")
@@ -1022,6 +1023,8 @@ class AbstractionAgent:
         self.restarts = 0
         if self._tracker is not None:
             self._start_trajectory(x)
+        if self.config.control.gc_freeze:
+            collect_and_freeze()
 
     def _restart_trajectory(self, x) -> bool:
         """Whether to optimise a new trajectory from x (``trajectory_restart``): the current one

@@ -133,6 +133,10 @@ class ControlConfig:
                                         # (AbstractionAgent.warm_up)
     warm_up_runs: int = 0               # warm-up: runs more per start, disturbed in W (the
                                         # leg's preset: 4; docs/experiments.md)
+    gc_freeze: bool = True              # at each episode start collect the cyclic garbage and
+                                        # freeze the live objects (agents.abstraction.collector):
+                                        # no step pays a collection over the cell complex and
+                                        # the caches
     reinit: str = "tube_exit"           # nominal restarts at the measured state: "tube_exit" |
                                         # "always" | "cheaper" (also where that plan costs less;
                                         # control/controller.py)
