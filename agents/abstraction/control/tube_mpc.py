@@ -806,12 +806,13 @@ class TubeMPC:
         # undamped, the cycle skip (module docstring): each (modes' keys, span) seen -> the
         # iteration after which it held, and each iteration's modes
         visited, history = {}, []
+        keys = tuple(mode_key(md) for md in modes)
         for it in range(1, max_iter + 1):
             if damping == 1.0 and shortcut:
                 # the state before this iteration is the one after iteration it - 1; where it
                 # was seen after iteration j, iterations j+1.. repeat with period it - 1 - j,
                 # and the last one (max_iter) ends where iteration j + (max_iter - j) mod p did
-                state = (tuple(mode_key(md) for md in modes), k_it)
+                state = (keys, k_it)
                 j = visited.get(state)
                 if j is not None:
                     modes = history[j + (max_iter - j) % (it - 1 - j)]
@@ -836,8 +837,9 @@ class TubeMPC:
                 U_it = U_prev + damping * (U_it - U_prev)
             U_prev = U_it
             new_modes, _ = self.rollout_modes(x0, U_it, locate, allowed, current_mode)
-            same = [mode_key(a) for a in new_modes] == [mode_key(b) for b in modes]
-            modes = new_modes
+            new_keys = tuple(mode_key(md) for md in new_modes)
+            same = new_keys == keys
+            modes, keys = new_modes, new_keys
             if same:
                 break
         self._try_shortcut = bool(same and it <= 2)
