@@ -262,3 +262,30 @@ def test_a_resolve_not_solved_as_posed_gives_way_to_the_certified_plan():
     far = plan.x_bar[2] + 2 * plan.tube_halfwidth[2] + 1e-3
     _, info = ctrl.step(far)
     assert info.status == Status.SHORT_HORIZON and not info.certified
+
+
+@pytest.mark.parametrize("hidden", [(10,), (7, 5)])
+def test_the_compiled_recursion_adds_the_bound_of_each_steps_tube_to_w(hidden):
+    """``condensed_kernels.recursion_steps`` (the stage-wise tube with the deviation bound):
+    D_i = bound(sigma_i, [E_i; -K E_i]) with E_{i+1} = [A_K,i E_i, diag(eps + D_i)], E_0 = {0},
+    recomputed here step by step with ``NetworkDeviation.bound``; the tubes reach other neurons
+    (some D_i > 0), so the comparison is not 0 = 0."""
+    net = _net(hidden, seed=4)
+    cx = CellComplex(net, -np.ones(3), np.ones(3))
+    rng = np.random.default_rng(5)
+    n = net.n_state
+    K = rng.normal(size=(1, n))
+    eps = np.array([0.05, 0.08])
+    mpc = _tube_mpc(net, cx, eps, K, deviation=True, N=8)
+    cells = cx.enumerate()
+    seq = [cells[k] for k in rng.integers(0, len(cells), 8)]
+    prob = mpc._problem(seq, None, False, False)
+    dev, E = NetworkDeviation(net), np.zeros((n, 0))
+    want = []
+    for i, md in enumerate(seq):
+        d = dev.bound(md, np.vstack([E, -K @ E])) if i > 0 else np.zeros(n)
+        want.append(d)
+        E = np.hstack([(md.A - md.B @ K) @ E, np.diag(eps + d)])
+    assert np.allclose(prob.deviation, want, rtol=1e-12, atol=1e-14)
+    assert np.allclose(prob.box0[-1], np.abs(E).sum(1), rtol=1e-12, atol=1e-14)
+    assert prob.deviation.max() > 0

@@ -665,17 +665,69 @@ def test_one_step_tube_tightens_every_later_step_by_w_alone():
     assert np.allclose(prob.box0[1:], eps) and np.all(prob.box0[0] == 0.0)
 
 
-def test_per_step_products_equal_a_product_per_row():
-    """``condensed._PerStep``: each row times its step's matrix, steps of uneven (and zero)
-    row counts."""
-    from agents.abstraction.control.condensed import _PerStep
-
-    rng = np.random.default_rng(0)
-    counts = np.array([3, 0, 5, 1, 4])
-    rstep = np.repeat(np.arange(counts.size), counts)
-    rows, mats = rng.standard_normal((counts.sum(), 3)), rng.standard_normal((counts.size, 3, 7))
-    want = np.stack([rows[r] @ mats[rstep[r]] for r in range(rows.shape[0])])
-    assert np.allclose(_PerStep(rstep, counts).product(rows, mats), want, rtol=0, atol=1e-12)
+def test_the_condensed_arrays_give_the_prediction_the_cost_and_the_tightenings_of_each_step():
+    """``condensed.condense`` (compiled, ``condensed_kernels``) against each quantity computed
+    directly for random cells, x0, v and references: x_bar_i = S_i x0 + T_i v + d_i is the rollout
+    of the cells' maps (eq. 25); 0.5 v'Hv + f'v + the part free of v is J (33); each row's
+    tightening for E_0 = {0} is the support of E_i (stage-wise tube) along its direction, each
+    input bound is U shrunk by |K E_i|, and |Mall G0| adds E_0's share."""
+    rng = np.random.default_rng(7)
+    modes = pwa_cells()
+    N = 9
+    seq = [modes[k] for k in rng.integers(0, len(modes), N)]
+    K = robust_gain(modes[0].A, modes[0].B, 10 * np.eye(2), np.eye(1), 1.0).K
+    eps = np.array([0.01, 0.02])
+    Q, R, P = np.diag([1.0, 0.3]), np.array([[0.2]]), np.diag([2.0, 0.5])
+    mpc = TubeMPC(Q, R, P=P, horizon=N, x_low=[-2, -1.5], x_high=[2, 1.5], u_low=[-1.0],
+                  u_high=[1.0], w_bound=eps, gain=K)
+    prob = mpc._problem(seq, None, True, False)
+    n, m = 2, 1
+    x0, v = rng.normal(size=n), rng.normal(size=prob.nv)
+    x_ref, u_ref = rng.normal(size=n), rng.normal(size=m)
+    xs = [x0]
+    for i, md in enumerate(seq):
+        xs.append(md.A @ xs[-1] + md.B @ v[i * m:(i + 1) * m] + md.c)
+    xs = np.array(xs)
+    pred = (prob.S2 @ x0 + prob.T2 @ v + prob.d2).reshape(N + 1, n)
+    assert np.allclose(pred, xs, rtol=1e-12, atol=1e-12)
+    J = sum((xs[i] - x_ref) @ (P if i == N else Q) @ (xs[i] - x_ref) for i in range(1, N + 1))
+    J += sum((v[i * m:(i + 1) * m] - u_ref) @ R @ (v[i * m:(i + 1) * m] - u_ref) for i in range(N))
+    f = prob.Fxr @ np.r_[x0, x_ref] + prob.Fu @ u_ref + prob.fc
+    z = np.r_[x0, x_ref, u_ref]
+    assert np.isclose(0.5 * v @ prob.qp.H @ v + f @ v + z @ prob.Cz @ z + prob.cz @ z + prob.dd, J,
+                      rtol=1e-10)
+    E, Es = np.zeros((n, 0)), []
+    for md in seq:
+        Es.append(E)
+        E = np.hstack([(md.A - md.B @ K) @ E, np.diag(eps)])
+    Es.append(E)
+    C = prob.Hx_rows - prob.Hu_rows @ K
+    support = np.array([np.abs(C[r] @ Es[prob.rstep[r]]).sum() for r in range(prob.nrows)])
+    assert np.allclose(prob.t0, support, rtol=1e-12, atol=1e-14)
+    ti = np.array([np.abs(K @ Es[i]).sum() for i in range(N)])
+    assert np.allclose(prob.lb0, -1.0 + ti) and np.allclose(prob.ub0, 1.0 - ti)
+    # each row h_x x_i + h_u u_i <= h condensed: G v + Gx x0 - g - (h_x x_i + h_u u_i) = -h,
+    # the same for any (x0, v)
+    def gap(x0, v, xs):
+        us = np.vstack([v[:N * m].reshape(N, m), np.zeros((1, m))])
+        own = (prob.Hx_rows * xs[prob.rstep]).sum(1) + (prob.Hu_rows * us[prob.rstep]).sum(1)
+        return prob.G @ v + prob.Gx @ x0 - prob.g - own
+    x1, v1 = rng.normal(size=n), rng.normal(size=prob.nv)
+    xs1 = [x1]
+    for i, md in enumerate(seq):
+        xs1.append(md.A @ xs1[-1] + md.B @ v1[i * m:(i + 1) * m] + md.c)
+    assert np.allclose(gap(x0, v, xs), gap(x1, v1, np.array(xs1)), rtol=0, atol=1e-10)
+    # E_0 != {0}: E_i gains Phi_i G0, so a row's tightening gains |c Phi_i G0|_1
+    G0 = 0.1 * rng.normal(size=(n, 3))
+    extra = np.abs(prob.Mall @ G0).sum(1)[:prob.nrows]
+    Phi = np.eye(n)
+    want = np.zeros(prob.nrows)
+    for i in range(N + 1):
+        rows = prob.rstep == i
+        want[rows] = np.abs(C[rows] @ Phi @ G0).sum(1)
+        if i < N:
+            Phi = (seq[i].A - seq[i].B @ K) @ Phi
+    assert np.allclose(extra, want, rtol=1e-12, atol=1e-14)
 
 
 def test_a_solve_depends_on_its_qp_alone_not_on_what_was_built_or_solved_before():

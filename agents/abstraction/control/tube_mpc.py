@@ -112,7 +112,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .condensed import CondensedQP, Recursions, condense
+from .condensed import CondensedQP, Recursions, StepTable, condense
 from .qp import check_solver
 from .status import SOLVED, Status
 from .tube import (Terminal, affine_map, joint_polytope, mode_key, mrpi_outer, reduce_zonotope,  # noqa: F401
@@ -284,9 +284,9 @@ class TubeMPC:
         self._Z: dict = {}
         self._gains: dict = {}     # mode key -> K (callable gain)
         self._maps: dict = {}      # mode key -> (A, B, c)
-        self._step_data: dict = {}  # mode key -> what a prediction step needs (``step_data``)
+        # per mode key, what a prediction step needs, for the condensed builds' kernels
+        self.step_table = StepTable(n, m, deviation)
         self.recursions = Recursions()  # the condensed QPs' recursions, shared by prefixes
-        self._input_weights: dict = {}  # input blocks -> R block-diagonal and stacked
         self._blocks: dict = {}    # mode key -> cell rows (``_cell_block``)
         self._rows: dict = {}      # (mode key, flags) -> a step's rows (``step_rows``)
         self._try_shortcut = True  # solve_sequence: try the shortcut (see there)
@@ -303,32 +303,6 @@ class TubeMPC:
         if K is None:
             K = self._gains[k] = np.asarray(self._gain_fn(mode), float)
         return K
-
-    def step_data(self, mode) -> tuple:
-        """What a prediction step in ``mode`` needs (``condensed``), cached per mode key:
-        [A c; 0 1] (the map on (x, 1)), B, A - B K, and with ``deviation`` its
-        ``closed_loop_rows(mode, K)`` (else None)."""
-        k = mode_key(mode)
-        data = self._step_data.get(k)
-        if data is None:
-            A, B, c = self._map(mode)
-            n, m = self.n, self.m
-            if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
-                raise ValueError(f"mode {k!r} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
-                                 f"({n},{n}), ({n},{m}), ({n},)")
-            K = self.gain(mode)
-            Ac = np.block([[A, c[:, None]], [np.zeros((1, n)), np.ones((1, 1))]])
-            rows = None if self.deviation is None else self.deviation.closed_loop_rows(mode, K)
-            data = self._step_data[k] = (Ac, B, A - B @ K, rows)
-        return data
-
-    def input_weights(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """(blkdiag(R, ..., R), [R; ...; R]) over ``steps`` input blocks, cached per count."""
-        w = self._input_weights.get(steps)
-        if w is None:
-            w = self._input_weights[steps] = (np.kron(np.eye(steps), self.R),
-                                              np.tile(self.R, (steps, 1)))
-        return w
 
     def _map(self, mode):
         """``affine_map(mode)``, cached per mode key."""

@@ -102,6 +102,15 @@ class NetworkDeviation:
                 self._closed[key] = hit
         return hit[1]
 
+    def kernel_args(self) -> tuple:
+        """``from_support``'s data as the compiled recursion takes it
+        (``control.condensed_kernels``): the hidden layers' sizes, |W_{l+1}| of the layers after
+        the first flattened with each one's offset, and |F W_{L+1}|."""
+        sizes = np.array(self._layers, np.int64)
+        flat = np.concatenate([w.ravel() for w in self._abs_w]) if self._abs_w else np.zeros(0)
+        at = np.cumsum([0] + [w.size for w in self._abs_w], dtype=np.int64)
+        return sizes, flat.astype(float), at, np.ascontiguousarray(self._out, dtype=float)
+
     def from_support(self, active, m, h) -> np.ndarray:
         """The bound from the tube's support h_j in each neuron's normal direction, given the
         pattern bits and margins of ``margins`` (module docstring)."""
