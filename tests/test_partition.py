@@ -398,3 +398,31 @@ def test_plane_groups_tolerance_and_generic_case():
     assert plain.plane_distance(a, b) == int(np.sum(a.pattern != b.pattern))
     with pytest.raises(ValueError, match="bit"):
         plain.flip_set(plain.n_bits)
+
+
+@pytest.mark.parametrize("hidden,target", [((10,), "delta"), ((7, 6), "next_state")])
+def test_the_compiled_rollout_locates_the_cells_and_applies_their_maps(hidden, target):
+    """``CellComplex.rollout`` (``network_rollout``) against the step-by-step rollout through
+    ``locate`` and each cell's map (eq. 14), with region faces and states that leave D (their
+    patterns are those of the clipped points, their next states the unclipped points' under
+    those cells' maps): the same cells, the same states to rounding, and it returns every step
+    unless it stopped where ``locate``'s cell has another pattern."""
+    rng = np.random.default_rng(11)
+    net = random_net(3, hidden, n_state=2, seed=3, target=target)
+    lo, hi = unit_domain(3)
+    box = (np.vstack([np.eye(2), -np.eye(2)]), np.array([0.3, 0.2, 0.1, 0.4]))
+    cx = CellComplex(net, lo, hi, regions=[box])
+    full = left = 0
+    for _ in range(30):
+        x0, U = rng.uniform(-1, 1, 2), rng.uniform(-1.3, 1.3, (12, 1))
+        xs, cells = cx.rollout(x0, U)
+        assert len(xs) == len(cells) + 1
+        x = x0
+        for k, cell in enumerate(cells):
+            z = np.concatenate([x, U[k]])
+            left += bool(np.any(z < lo) or np.any(z > hi))
+            assert cell.key == cx.locate(z).key
+            x = cell.A @ x + cell.B @ U[k] + cell.c
+            assert np.allclose(xs[k + 1], x, rtol=1e-12, atol=1e-12)
+        full += len(cells) == len(U)
+    assert full >= 28 and left > 0

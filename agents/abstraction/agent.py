@@ -612,7 +612,7 @@ class AbstractionAgent:
         ctrl = HybridController(self.mpc, reinit=self.config.control.reinit,
                                 mode_iterations=self.config.control.mode_iterations,
                                 iteration_damping=self.config.control.iteration_damping)
-        ctrl.set_transition(locate=self.complex.locate, allowed=self._allowed, x_ref=x_ref,
+        ctrl.set_transition(locate=self.complex.locator, allowed=self._allowed, x_ref=x_ref,
                             u_ref=u_ref)
         info = ctrl.step(x0)[1]
         return info.status if info.solution is None else info.solution.status   # the QP's own
@@ -842,7 +842,7 @@ class AbstractionAgent:
         sampling = dict(samples=tr.samples, pieces=tr.pieces, keep=tr.keep, seed=self.seed,
                         batch=BatchModel.for_complex(self.complex, self.labels)) \
             if tr.samples else None
-        return TrajectoryTracker(mpc, self.complex.locate, self._allowed, self.x_goal, self.u_ref,
+        return TrajectoryTracker(mpc, self.complex.locator, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
                                  sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"),
                                  predict=self._predict, route_cost_factor=tr.route_cost_factor)
@@ -970,7 +970,7 @@ class AbstractionAgent:
             x_ref, in_tube, x_pred = self.x_goal, self._tracker.last_in_tube, self._tracker.last_x_pred
         else:
             x_ref, u_ref = self._reference(x)
-            self._controller.set_transition(locate=self.complex.locate, allowed=self._allowed,
+            self._controller.set_transition(locate=self.complex.locator, allowed=self._allowed,
                                             x_ref=x_ref, u_ref=u_ref)
             in_tube = self._controller.contains(x)
             x_pred = None if self._controller.x_bar is None else self._controller.x_bar.tolist()

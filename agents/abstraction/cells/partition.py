@@ -52,6 +52,7 @@ from ..geometry import lp
 from ..model.network import ReLUNetwork
 from ..geometry.polytope import ZERO_ROW, HPolytope, normalise_rows
 from .keys import flipped_key, key_pattern, pattern_key
+from .network_rollout import network_rollout
 
 
 class Cell:
@@ -172,6 +173,19 @@ class Cell:
         return self.polytope.bounding_box()
 
 
+class Locator:
+    """``CellComplex.locate`` as the controllers take it (a callable of z), with the complex's
+    batch ``rollout``, which ``TubeMPC.rollout_modes`` uses where it is offered."""
+
+    __slots__ = ("locate", "rollout")
+
+    def __init__(self, complex_: "CellComplex"):
+        self.locate, self.rollout = complex_.locate, complex_.rollout
+
+    def __call__(self, z):
+        return self.locate(z)
+
+
 class CellComplex:
     """Cells of `network` over the box D = [lower, upper] (z-space), optionally refined by regions.
 
@@ -229,6 +243,15 @@ class CellComplex:
         self._first = (np.vstack([self._hidden[0][0], self._R]),
                        np.concatenate([self._hidden[0][1], self._r0]), len(self._hidden[0][1]))
         self._cell_by_bits: dict[bytes, Cell] = {}     # locate's cache, keyed by the bits' bytes
+        self._exact_by_bits: dict[bytes, Cell] = {}    # rollout's: cells of that very pattern
+        W, b = network.weights, network.biases
+        E, F = network.output_map
+        flat = lambda arrays: np.concatenate([np.ravel(a) for a in arrays] or [np.zeros(0)])
+        offsets = lambda arrays: np.cumsum([0] + [np.size(a) for a in arrays], dtype=np.int64)
+        self._rollout_args = tuple(np.ascontiguousarray(a) for a in (
+            *self._first[:2], flat(W[1:-1]), offsets(W[1:-1]), flat(b[1:-1]), offsets(b[1:-1]),
+            np.array([len(bi) for bi in b[:-1]], np.int64), W[-1], b[-1], E, F))
+        self.locator = Locator(self)
         # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
         # on D: they are never used to split (and never make a vertex degenerate)
         self._bit_const = np.full(k, -1, dtype=np.int8)
@@ -359,6 +382,29 @@ class CellComplex:
                 return None
             self._cell_by_bits[key] = cell
         return cell
+
+    def rollout(self, x0, U) -> tuple[np.ndarray, list]:
+        """The network's own rollout of the inputs U (N x m) from x0, with the cell of each step
+        (``network_rollout``): (states x_0 .. x_k, cells of steps 0 .. k-1), k = N unless a step's
+        pattern names no cell of that very pattern (``locate`` finds none, or gives a point on a
+        boundary a neighbour's cell); there it stops, at k, so that every state returned is its
+        predecessor's cell map applied (``TubeMPC.rollout_modes`` goes on step by step)."""
+        U = np.ascontiguousarray(U, dtype=float)
+        xs, bits = network_rollout(np.asarray(x0, dtype=float), U, self.lower, self.upper,
+                                   *self._rollout_args)
+        get, n = self._exact_by_bits.get, self.n_neurons
+        cells = []
+        for k in range(U.shape[0]):
+            key = bits[k].tobytes()
+            cell = get(key)
+            if cell is None:
+                cell = self.locate(np.concatenate([xs[k], U[k]]))
+                if cell is None or not np.array_equal(np.asarray(cell.pattern[:n], bool),
+                                                      bits[k, :n]):
+                    return xs[:k + 1], cells
+                self._exact_by_bits[key] = cell
+            cells.append(cell)
+        return xs, cells
 
     def bits_at(self, z) -> np.ndarray:
         """Pattern (neurons then region faces) of point(s) z."""

@@ -25,6 +25,7 @@ arithmetic of both is compiled (``condensed_kernels``) over a table of each mode
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -71,7 +72,7 @@ class CondensedQP:
     box0: np.ndarray                # tube half-widths per step for E_0 = {0}
     deviation: np.ndarray           # (Nt, n) network-deviation bound added to W per step
 
-    @property
+    @cached_property
     def nbytes(self) -> int:
         """The memory it holds, roughly: its arrays, and H and the rows of the QP twice (the
         QP's copies and the solver workspace's)."""

@@ -647,9 +647,24 @@ class TubeMPC:
         last allowed cell (the later cells' guards would belong to the far side of the obstacle
         the rollout went through, and contradict them)."""
         x = np.asarray(x0, float)
+        U = np.asarray(u_seq, float)
         modes, xs, replaced = [], [x], []
         prev, hold = fallback_mode, False
-        for u in np.asarray(u_seq, float):
+        batch = getattr(locate, "rollout", None)
+        if batch is not None and len(U):
+            # the locator's own rollout (``CellComplex.rollout``: the same steps, compiled), up
+            # to the first mode it cannot give or that is not allowed; step by step from there
+            states, cells = batch(x, U)
+            for md in cells:
+                if allowed is not None and not allowed(md):
+                    break
+                modes.append(md)
+                replaced.append(False)
+            k = len(modes)
+            xs, x = list(states[:k + 1]), states[k]
+            prev = modes[-1] if k else prev
+            U = U[k:]
+        for u in U:
             z = np.concatenate([x, u])
             md = None if hold else locate(z)
             swap = md is None or (allowed is not None and not allowed(md))
