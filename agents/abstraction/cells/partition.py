@@ -52,6 +52,7 @@ from ..geometry import lp
 from ..model.network import ReLUNetwork
 from ..geometry.polytope import ZERO_ROW, HPolytope, normalise_rows
 from .keys import flipped_key, key_pattern, pattern_key
+from ..compiled import kernel_array
 from .network_rollout import network_rollout
 
 
@@ -248,9 +249,9 @@ class CellComplex:
         E, F = network.output_map
         flat = lambda arrays: np.concatenate([np.ravel(a) for a in arrays] or [np.zeros(0)])
         offsets = lambda arrays: np.cumsum([0] + [np.size(a) for a in arrays], dtype=np.int64)
-        self._rollout_args = tuple(np.ascontiguousarray(a) for a in (
-            *self._first[:2], flat(W[1:-1]), offsets(W[1:-1]), flat(b[1:-1]), offsets(b[1:-1]),
-            np.array([len(bi) for bi in b[:-1]], np.int64), W[-1], b[-1], E, F))
+        self._rollout_args = tuple(kernel_array(a, np.asarray(a).dtype) for a in (
+            lower, upper, *self._first[:2], flat(W[1:-1]), offsets(W[1:-1]), flat(b[1:-1]),
+            offsets(b[1:-1]), np.array([len(bi) for bi in b[:-1]], np.int64), W[-1], b[-1], E, F))
         self.locator = Locator(self)
         # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
         # on D: they are never used to split (and never make a vertex degenerate)
@@ -389,9 +390,8 @@ class CellComplex:
         pattern names no cell of that very pattern (``locate`` finds none, or gives a point on a
         boundary a neighbour's cell); there it stops, at k, so that every state returned is its
         predecessor's cell map applied (``TubeMPC.rollout_modes`` goes on step by step)."""
-        U = np.ascontiguousarray(U, dtype=float)
-        xs, bits = network_rollout(np.asarray(x0, dtype=float), U, self.lower, self.upper,
-                                   *self._rollout_args)
+        U = kernel_array(U)
+        xs, bits = network_rollout(kernel_array(x0), U, *self._rollout_args)
         get, n = self._exact_by_bits.get, self.n_neurons
         cells = []
         for k in range(U.shape[0]):
