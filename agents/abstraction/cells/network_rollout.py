@@ -21,6 +21,16 @@ from numba import njit
 
 
 @njit(cache=True)
+def _accumulate(W, v, out):
+    """out += W v, each entry accumulated over W's columns in order."""
+    for r in range(W.shape[0]):
+        acc = out[r]
+        for j in range(W.shape[1]):
+            acc += W[r, j] * v[j]
+        out[r] = acc
+
+
+@njit(cache=True)
 def network_rollout(x0, U, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at, sizes, Wout, bout, E, Fo):
     """(xs, bits): the states x_0 .. x_N and each step's pattern bits (module docstring).
     ``F1``, ``f1``: the first layer stacked over the region faces (``CellComplex._first``);
@@ -56,11 +66,9 @@ def network_rollout(x0, U, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at, sizes, Wo
             z[n + j] = U[k, j]
         for j in range(d):
             zc[j] = min(max(z[j], lower[j]), upper[j])
-        for r in range(F1.shape[0]):
-            acc = 0.0
-            for j in range(d):
-                acc += F1[r, j] * zc[j]
-            y[r] = acc + f1[r]
+        y[:] = 0.0
+        _accumulate(F1, zc, y)
+        y += f1
         for r in range(nfaces):
             bits[k, nneur + r] = y[h1 + r] >= 0.0
         for r in range(h1):
@@ -95,16 +103,10 @@ def network_rollout(x0, U, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at, sizes, Wo
                 a[r] = a2[r]
             start += size
             width = size
-        for r in range(Wout.shape[0]):
-            acc = 0.0
-            for j in range(width):
-                acc += Wout[r, j] * a[j]
-            yout[r] = acc + bout[r]
-        for r in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += E[r, j] * z[j]
-            for j in range(Wout.shape[0]):
-                acc += Fo[r, j] * yout[j]
-            xs[k + 1, r] = acc
+        yout[:] = 0.0
+        _accumulate(Wout, a[:width], yout)
+        yout += bout
+        xs[k + 1] = 0.0
+        _accumulate(E, z[:n], xs[k + 1])
+        _accumulate(Fo, yout, xs[k + 1])
     return xs, bits

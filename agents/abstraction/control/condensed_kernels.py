@@ -62,6 +62,20 @@ def _from_support(active, margin, h, layers, absw, absw_at, out):
 
 
 @njit(cache=True)
+def _left_product(F, src, dst, lo, hi):
+    """dst[:, lo:hi] = F src[:, lo:hi], each entry summed over F's columns in order (zero
+    entries of F skipped)."""
+    for a in range(F.shape[0]):
+        for c in range(lo, hi):
+            dst[a, c] = 0.0
+        for b in range(F.shape[1]):
+            f = F[a, b]
+            if f != 0.0:
+                for c in range(lo, hi):
+                    dst[a, c] += f * src[b, c]
+
+
+@njit(cache=True)
 def recursion_steps(Mr, PW, dev, start, idx, Ac, B, AK, eps, one_step, use_dev, GK, active,
                     margin, layers, absw, absw_at, out):
     """Steps ``start`` .. N-1 of ``condensed.Recursions`` in place: Mr (N+1, n+1, n+N m+1),
@@ -75,27 +89,14 @@ def recursion_steps(Mr, PW, dev, start, idx, Ac, B, AK, eps, one_step, use_dev, 
     for i in range(start, N):
         s = idx[i]
         used = n + i * m                  # Mr[i]'s nonzero columns: these and the affine one
-        for a in range(n1):
-            for c in range(cols_m):
-                Mr[i + 1, a, c] = 0.0
-            for b in range(n1):
-                f = Ac[s, a, b]
-                if f != 0.0:
-                    for c in range(used):
-                        Mr[i + 1, a, c] += f * Mr[i, b, c]
-                    Mr[i + 1, a, cols_m - 1] += f * Mr[i, b, cols_m - 1]
+        Mr[i + 1] = 0.0
+        _left_product(Ac[s], Mr[i], Mr[i + 1], 0, used)
+        _left_product(Ac[s], Mr[i], Mr[i + 1], cols_m - 1, cols_m)
         for a in range(n):
             for j in range(m):
                 Mr[i + 1, a, n + i * m + j] = B[s, a, j]
         k = n if one_step else n + i * n
-        for a in range(n):
-            for c in range(k):
-                PW[i + 1, a, c] = 0.0
-            for b in range(n):
-                f = AK[s, a, b]
-                if f != 0.0:
-                    for c in range(k):
-                        PW[i + 1, a, c] += f * PW[i, b, c]
+        _left_product(AK[s], PW[i], PW[i + 1], 0, k)
         w = eps.copy()
         if use_dev and i > 0:         # E_0 = {0}: no departure at step 0
             nn = GK.shape[1]
