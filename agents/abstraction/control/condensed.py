@@ -128,9 +128,9 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
     rstep = np.repeat(np.arange(Nt + 1), [b.shape[0] for b in blocks])
     fixed = Zfix is not None
     (M, Hc, Fx, fc, Fr, Fu, Cz, cz, dd, Gm, gm, Gx, t0, box0, lb, ub, Mall) = condensed_arrays(
-        Mr, PW, Nt, nv, nu, *map(kernel_array, (mpc.Q, mpc.P, mpc.R)), mpc.soft_weight, rows,
-        rstep, Kst, np.arange(Kst.shape[0]), kernel_array(mpc.u_low), kernel_array(mpc.u_high),
-        mpc.tighten_inputs, fixed, kernel_array(Zfix) if fixed else np.zeros((n, 0)))
+        Mr, PW, Nt, nv, nu, mpc.Q, mpc.P, mpc.R, mpc.soft_weight, rows, rstep, Kst,
+        np.arange(Kst.shape[0]), mpc.u_low, mpc.u_high, mpc.tighten_inputs, fixed,
+        kernel_array(Zfix) if fixed else np.zeros((n, 0)))
     # Rows equal in (G, Gx) (e.g. a cell's state bound and the domain wall on the same
     # coordinate) bound the same affine function of (v, x0): the QP keeps one of each group,
     # with the least right-hand side of the group at each solve (same feasible set).
@@ -222,8 +222,8 @@ class Recursions:
         t = mpc.step_table
         one_step = mpc.tube == "one_step"
         use_dev = mpc.deviation is not None and not one_step
-        recursion_steps(Mr, PW, dev, start, idx, t.Ac, t.B, t.AK, kernel_array(mpc.eps), one_step,
-                        use_dev, t.GK, t.active, t.margin, *t.deviation_args)
+        recursion_steps(Mr, PW, dev, start, idx, t.Ac, t.B, t.AK, mpc.eps, one_step, use_dev,
+                        t.GK, t.active, t.margin, *t.deviation_args)
 
 
 class StepTable:

@@ -112,6 +112,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..compiled import kernel_array
 from .condensed import CondensedQP, Recursions, StepTable, condense
 from .qp import check_solver
 from .status import SOLVED, Status
@@ -163,7 +164,7 @@ def _mat(M, shape, name):
         raise ValueError(f"{name} must be symmetric")
     if np.linalg.eigvalsh(M).min() < -1e-12:
         raise ValueError(f"{name} must be positive semi-definite")
-    return M
+    return kernel_array(M)
 
 
 def _longest_true(ok: Callable[[int], bool], n: int, hint: int | None = None) -> int:
@@ -205,7 +206,7 @@ def _vec(v, n, name, allow_inf=False):
         raise ValueError(f"{name} must have {n} entries, got {v.size}")
     if not (np.isfinite(v).all() if not allow_inf else not np.isnan(v).any()):
         raise ValueError(f"{name} contains NaN" + ("" if allow_inf else " or inf"))
-    return v
+    return kernel_array(v)
 
 
 class TubeMPC:
