@@ -682,12 +682,16 @@ def test_the_condensed_arrays_give_the_prediction_the_cost_and_the_tightenings_o
                   u_high=[1.0], w_bound=eps, gain=K)
     prob = mpc._problem(seq, None, True, False)
     n, m = 2, 1
+
+    def rollout(x0, v):         # the cells' maps (eq. 25) under the inputs of v
+        xs = [x0]
+        for i, md in enumerate(seq):
+            xs.append(md.A @ xs[-1] + md.B @ v[i * m:(i + 1) * m] + md.c)
+        return np.array(xs)
+
     x0, v = rng.normal(size=n), rng.normal(size=prob.nv)
     x_ref, u_ref = rng.normal(size=n), rng.normal(size=m)
-    xs = [x0]
-    for i, md in enumerate(seq):
-        xs.append(md.A @ xs[-1] + md.B @ v[i * m:(i + 1) * m] + md.c)
-    xs = np.array(xs)
+    xs = rollout(x0, v)
     pred = (prob.S2 @ x0 + prob.T2 @ v + prob.d2).reshape(N + 1, n)
     assert np.allclose(pred, xs, rtol=1e-12, atol=1e-12)
     J = sum((xs[i] - x_ref) @ (P if i == N else Q) @ (xs[i] - x_ref) for i in range(1, N + 1))
@@ -713,10 +717,7 @@ def test_the_condensed_arrays_give_the_prediction_the_cost_and_the_tightenings_o
         own = (prob.Hx_rows * xs[prob.rstep]).sum(1) + (prob.Hu_rows * us[prob.rstep]).sum(1)
         return prob.G @ v + prob.Gx @ x0 - prob.g - own
     x1, v1 = rng.normal(size=n), rng.normal(size=prob.nv)
-    xs1 = [x1]
-    for i, md in enumerate(seq):
-        xs1.append(md.A @ xs1[-1] + md.B @ v1[i * m:(i + 1) * m] + md.c)
-    assert np.allclose(gap(x0, v, xs), gap(x1, v1, np.array(xs1)), rtol=0, atol=1e-10)
+    assert np.allclose(gap(x0, v, xs), gap(x1, v1, rollout(x1, v1)), rtol=0, atol=1e-10)
     # E_0 != {0}: E_i gains Phi_i G0, so a row's tightening gains |c Phi_i G0|_1
     G0 = 0.1 * rng.normal(size=(n, 3))
     extra = np.abs(prob.Mall @ G0).sum(1)[:prob.nrows]
