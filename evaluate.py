@@ -263,7 +263,7 @@ def run_seed(benchmark: str, preset_name: str, seed: int, episodes: int, variant
         "loss": agent.loss_history, "cells_built": len(agent.complex.cells()),
         "plan_keys": list(agent.active_plan.keys) if agent.active_plan is not None else [],
         "plan_cells": len(agent.active_plan.keys) if agent.active_plan is not None else None,
-        "gains": {k: g.summary() for k, g in agent._gains.items()},
+        "gains": agent.gain_summaries(),
     }
     if seed == 0 and keep_agent:
         out["_agent"] = agent           # for the partition/loss figures (in-process runs only)

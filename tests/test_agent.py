@@ -326,6 +326,37 @@ def test_warm_up_pays_the_first_use_of_cells_offline(pendulum_agent):
     assert agent._gains == known              # the same closed loop needs no new one
 
 
+def test_the_gains_no_control_step_asks_are_reported_after_the_episode(pendulum_agent):
+    """Under the one-step tube with the safety rows tightened (the leg's scheme) no control step
+    needs a cell's gain (u = u_bar_0 on a nominal re-solved at the measured state): an episode
+    asks none, and ``gain_summaries`` (results.json's "gains") then gives every cell the QPs used
+    its minimax gain, robust_gain's for that cell."""
+    from agents.abstraction.control.minimax import robust_gain
+    env, agent, _ = pendulum_agent
+    config = agent.config
+    try:
+        agent.config = config.replace(control={"tube": "one_step", "reinit": "always",
+                                               "tighten": "safety"})
+        agent._gains.clear()
+        agent._build_controller()
+        before = set(agent._gains)
+        run_episode(env, agent, seed=5)
+        assert set(agent._gains) == before                 # no step asked a gain
+        n, ctl = agent.network.n_neurons, agent.config.control
+        used = {md.key[:n]: md for md in agent.mpc.modes_used()}
+        assert set(used) - before
+        summaries = agent.gain_summaries()
+        assert set(used) | before <= set(summaries)
+        Qg, Rg = np.diag(ctl.gain_q), np.diag(ctl.gain_r)
+        for key in list(set(used) - before)[:3]:
+            direct = robust_gain(used[key].A, used[key].B, Qg, Rg, ctl.alpha, ctl.gamma)
+            assert summaries[key] == direct.summary()
+    finally:
+        agent.config = config
+        agent._gains.clear()
+        agent._build_controller()
+
+
 def test_disturbed_warm_up_runs_draw_in_w_reproducibly_and_change_no_action(pendulum_agent,
                                                                            monkeypatch):
     """The warm-up's extra runs add a disturbance drawn in the tube's W (seeded: the same draws

@@ -665,6 +665,55 @@ def test_one_step_tube_tightens_every_later_step_by_w_alone():
     assert np.allclose(prob.box0[1:], eps) and np.all(prob.box0[0] == 0.0)
 
 
+def test_the_one_step_tube_asks_a_cells_gain_only_where_it_enters_the_qp():
+    """With the one-step tube (E_0 = {0}) and an untightened input box, a step's gain enters the QP
+    only through a tightened row with an input part: with the state rows alone tightened, no gain
+    is asked, neither by the QP nor by a controller step from the measured state (u = u_bar_0);
+    tightening the rows with an input part, or the input box, asks it, and the tightenings are
+    those of the constant gain. An E_0 other than {0} is refused."""
+    from agents.abstraction.control.controller import HybridController
+    A, B, _ = double_integrator()
+    K = robust_gain(A, B, 10 * np.eye(2), np.eye(1), 1.0).K
+    H, h = box([-2, -1.5, -1], [2, 1.5, 1])
+    H, h = np.vstack([H, [[1.0, 0.0, 1.0]]]), np.r_[h, 2.5]        # a row coupling x and u
+    md = Mode(A, B, np.zeros(2), H, h, "a")
+    state_rows = ~np.any(H[:, 2:] != 0, axis=1)
+    asked = []
+
+    def gain(mode):
+        asked.append(mode.key)
+        return K
+
+    def mpc_with(g, mask, tighten_inputs):
+        return TubeMPC(np.eye(2), np.eye(1), horizon=6, x_low=[-2, -1.5], x_high=[2, 1.5],
+                       u_low=[-1], u_high=[1], w_bound=[0.01, 0.02], gain=g, tube="one_step",
+                       tighten_rows=lambda mode: mask, tighten_inputs=tighten_inputs)
+
+    x0, x_ref = np.array([0.5, 0.2]), np.array([1.5, 0.0])
+    for mask, tighten_inputs, asks in ((state_rows, False, False), (np.ones(len(h), bool), False, True),
+                                       (state_rows, True, True)):
+        asked.clear()
+        lazy, ref = mpc_with(gain, mask, tighten_inputs), mpc_with(K, mask, tighten_inputs)
+        p, q = lazy._problem([md] * 6, None, True, False), ref._problem([md] * 6, None, True, False)
+        assert bool(asked) == asks
+        for name in ("t0", "lb0", "ub0"):
+            np.testing.assert_array_equal(getattr(p, name), getattr(q, name))
+        if asks:
+            assert np.any(q.t0 != np.abs(q.Hx_rows) @ lazy.eps) or np.any(q.lb0 != -1.0)
+        np.testing.assert_array_equal(lazy.solve(x0, [md] * 6, x_ref=x_ref).u_bar,
+                                      ref.solve(x0, [md] * 6, x_ref=x_ref).u_bar)
+    asked.clear()
+    lazy = mpc_with(gain, state_rows, False)
+    ctrl = HybridController(lazy, reinit="always")
+    ctrl.set_transition(modes=[md] * 6, x_ref=x_ref)
+    u, info = ctrl.step(x0)
+    assert asked == [] and np.array_equal(u, info.u_bar)
+    with pytest.raises(ValueError, match="one-step tube starts from E_0"):
+        lazy.solve(x0, [md] * 6, error_set=0.01 * np.eye(2))
+    with pytest.raises(ValueError, match="one-step tube starts from E_0"):
+        HybridController(lazy, reinit="tube_exit")
+
+
 def test_the_condensed_arrays_give_the_prediction_the_cost_and_the_tightenings_of_each_step():
     """``condensed.condense`` (compiled, ``condensed_kernels``) against each quantity computed
     directly for random cells, x0, v and references: x_bar_i = S_i x0 + T_i v + d_i is the rollout

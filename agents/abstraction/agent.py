@@ -635,6 +635,20 @@ class AbstractionAgent:
         for key in plan.keys:
             self._gain(self.complex.cell(key_pattern(key)))
 
+    def gain_summaries(self) -> dict:
+        """The minimax gain (35)-(51) of every cell the controller's QPs have used, by neuron
+        pattern (``RobustGain.summary``: source, gamma, rho, margins). A QP whose tube the gain
+        does not enter (``TubeMPC.gain_in_tube``: the one-step tube with an untightened input
+        box) leaves its cells' gains unasked in the control steps; they are computed here, off
+        the control loop."""
+        mpcs = [self.mpc, *(self._controller.best_effort or [])]
+        if self._tracker is not None:
+            mpcs.append(self._tracker.mpc)
+        for mpc in mpcs:
+            for mode in mpc.modes_used():
+                self._gain(mode)
+        return {k: g.summary() for k, g in self._gains.items()}
+
     def _collect(self, seed, progress):
         """(X, U, X_next, source) from the env by ``data.source``; "uniform" explores instead on
         an env whose state cannot be set (``can_set_state`` False, e.g. ``na_envs.wrap`` without

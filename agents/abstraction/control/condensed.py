@@ -114,14 +114,14 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
             mask = None if terminal.tighten is None else np.asarray(terminal.tighten, bool)
             Hx, Hu = Ht[:, :n], Ht[:, n:]
             Kst = np.concatenate([Kst, K[None]])
+            if terminal.gain is None:       # the last mode's gain, asked where it enters
+                Ci = mpc._tightening(modes[-1], Hx, Hu, mask)
+            else:
+                Ci = Hx - Hu @ K if mask is None else (Hx - Hu @ K) * mask[:, None]
         else:
             if Ht.shape[1] != n:
                 raise ValueError("state terminal polytope needs n columns")
-            Hx, Hu, mask = Ht, np.zeros((Ht.shape[0], m)), None
-            K = Kst[-1]
-        Ci = Hx - Hu @ K
-        if mask is not None:
-            Ci = Ci * mask[:, None]
+            Hx, Hu, Ci = Ht, np.zeros((Ht.shape[0], m)), Ht
         last.append(np.hstack([Hx, Hu, ht[:, None], Ci, np.full((len(ht), 1), 2.0)]))
     blocks.append(np.vstack(last))
     rows = np.vstack(blocks)
@@ -231,7 +231,10 @@ class StepTable:
     kernels' inputs, ``condensed_kernels``): [A c; 0 1] (the map on (x, 1)), B, the gain K,
     A - B K and, with a network-deviation bound (``model.deviation``), the closed-loop rows
     G_x - G_u K, the pattern bits and the margins of ``NetworkDeviation.closed_loop_rows``.
-    A slot is filled on a mode's first use; the arrays double when full."""
+    A slot is filled on a mode's first use; the arrays double when full. Where the gain does not
+    enter the tube (``TubeMPC.gain_in_tube`` False: the one-step tube from E_0 = {0} with an
+    untightened input box) the slot keeps K = 0 and A_K = A, which only E_0's maps read, and the
+    mode's gain is not asked."""
 
     def __init__(self, n: int, m: int, deviation=None):
         self._slot: dict = {}
@@ -263,7 +266,7 @@ class StepTable:
         if A.shape != (n, n) or B.shape != (n, m) or c.shape != (n,):
             raise ValueError(f"mode {key!r} has A{A.shape}, B{B.shape}, c{c.shape}; expected "
                              f"({n},{n}), ({n},{m}), ({n},)")
-        K = mpc.gain(mode)
+        K = mpc.gain(mode) if mpc.gain_in_tube else np.zeros((m, n))
         s = len(self._slot)
         if s == self.Ac.shape[0]:
             for name in ("Ac", "B", "K", "AK", "GK", "margin", "active"):

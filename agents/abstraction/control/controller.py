@@ -129,9 +129,11 @@ class HybridController:
                                  f"and h of k entries, got {H.shape} and {h.shape}")
         if reinit not in ("tube_exit", "always", "cheaper"):
             raise ValueError(f"reinit must be 'tube_exit', 'always' or 'cheaper', got {reinit!r}")
-        if mpc.deviation is not None and reinit != "always":
-            raise ValueError("a tube with the network-deviation bound starts from E_0 = {0}: it "
-                             f"needs reinit='always', got {reinit!r}")
+        if (mpc.deviation is not None or mpc.tube == "one_step") and reinit != "always":
+            tube = "one-step tube" if mpc.deviation is None else \
+                "tube with the network-deviation bound"
+            raise ValueError(f"a {tube} starts from E_0 = {{0}}: it needs reinit='always', got "
+                             f"{reinit!r}")
         self.mpc = mpc
         n, m = mpc.n, mpc.m
         # the shift argument of ``TubeMPC.solve_transition(min_exact=...)`` needs the error set
@@ -393,7 +395,8 @@ class HybridController:
                 status, u_bar, md = self._without_solution(x)
                 x_next, box = None, self._error_box()
                 self.plan = None
-        K = self._gain(md) if md is not None else None
+        # the gain acts where the state is off the nominal (not on a nominal just re-solved at x)
+        K = self._gain(md) if md is not None and np.any(x != self.x_bar) else None
         u_sat, saturated = feedback_input(u_bar, K, x, self.x_bar, self.u_low, self.u_high)
         self.saturations += saturated
         info = StepInfo(status, None if md is None else mode_key(md), self.x_bar.copy(),
@@ -410,11 +413,13 @@ class HybridController:
             if self.mpc.deviation is not None and plan is not None:
                 # the plan's next cross-section (W and the deviation bound, interval hull)
                 self.E = np.diag(plan.tube_halfwidth[k + 1])
+            elif not self.E.shape[1]:          # E_0 = {0}: E_1 = W
+                self.E = self._W.copy()
             else:
                 AK = self._AK.get(key)
                 if AK is None:   # closed loop of the mode (its map and gain are fixed, as the
                     A, B, _ = affine_map(md)   # MPC's QP cache assumes)
-                    AK = self._AK[key] = A - B @ K
+                    AK = self._AK[key] = A - B @ self._gain(md)
                 self.E = reduce_zonotope(np.hstack([AK @ self.E, self._W]), self.max_generators)
             self.x_bar = np.array(x_next, float)
         self.last_u = u_sat

@@ -24,7 +24,8 @@ Tube (error sets E_i, zonotopes with centre 0):
   from the measured state at every step (only its first input is applied, so the next real state
   is x_bar_1 + w); the later steps keep the same margin instead of a growing one -- for long
   horizons over which the stage-wise tube of a system with unstabilisable directions (a car's
-  position) outgrows the domain. It certifies the next step, not recursive feasibility.
+  position) outgrows the domain. It certifies the next step, not recursive feasibility. It starts
+  from E_0 = {0} (an error set passed in is refused).
 * ``deviation`` (optional, ``model.deviation.NetworkDeviation``): with the stage-wise tube,
   E_{i+1} = A_K,i E_i + W + D_i, D_i the box of the network's departure from sigma_i's affine map
   on sigma_i + E_i (exact from the weights).  The real pair may then leave the nominal's cell, so
@@ -65,7 +66,11 @@ E_1 is contained in the propagated E_0', so the shifted constraints are at least
 search then costs one QP per step.  Each QP's H and constraint matrix depend only on the mode
 sequence, terminal set and flags (the cache key): x0, the references and E_0 enter its vectors,
 and a cached problem keeps its DAQP workspace (``qp.DenseQP``), so a cache hit costs one solve.
-A mode's gain, affine map and cell rows are cached per mode key (a mode is immutable).
+A mode's gain, affine map and cell rows are cached per mode key (a mode is immutable). A callable
+gain is asked only where it enters the QP (``gain_in_tube``, ``_tightening``): with the one-step
+tube, whose E_0 is {0}, and an untightened input box, only a tightened row with an input part
+needs it, so a safety-tightened nominal re-solved at the measured state (the leg) asks none;
+``modes_used`` lists the modes met, for a report of every cell's gain made off the control loop.
 
 Mode-sequence iteration (``solve_sequence``, the DESIGN.md pendulum scheme): roll the current input
 sequence through the piecewise model with the caller's ``locate(z)``; disallowed or unknown modes
@@ -265,6 +270,10 @@ class TubeMPC:
         if deviation is not None and tube not in ("stagewise", "one_step"):
             raise ValueError(f"a network-deviation bound needs tube='stagewise', got tube={tube!r}")
         self.deviation = deviation
+        # whether a mode's gain enters the condensed QP beyond its tightened rows: the stage-wise
+        # tube (A_K E_i), the input box (K E_i), the deviation bound's closed-loop rows; without
+        # them (one-step tube from E_0 = {0}, untightened inputs) the step table keeps K = 0
+        self.gain_in_tube = tube != "one_step" or bool(tighten_inputs) or deviation is not None
         self.soft_weight = float(soft_weight)
         self.terminal_tol = float(terminal_tol)
         if not cache_mb > 0:
@@ -285,6 +294,7 @@ class TubeMPC:
         self._Z: dict = {}
         self._gains: dict = {}     # mode key -> K (callable gain)
         self._maps: dict = {}      # mode key -> (A, B, c)
+        self._modes: dict = {}     # mode key -> mode (``modes_used``)
         # per mode key, what a prediction step needs, for the condensed builds' kernels
         self.step_table = StepTable(n, m, deviation)
         self.recursions = Recursions()  # the condensed QPs' recursions, shared by prefixes
@@ -311,11 +321,27 @@ class TubeMPC:
         abc = self._maps.get(k)
         if abc is None:
             abc = self._maps[k] = affine_map(mode)
+            self._modes[k] = mode
         return abc
 
-    def _cell_block(self, mode, K):
-        """(Hx, Hu, h, C) of a mode's joint polytope, C = (Hx - Hu K) * tighten mask the tightening
-        directions; cached per mode key."""
+    def modes_used(self) -> list:
+        """Every mode whose map a QP of this MPC has used (its gain may not have been asked:
+        ``gain_in_tube``)."""
+        return list(self._modes.values())
+
+    def _tightening(self, mode, Hx, Hu, mask=None) -> np.ndarray:
+        """C = (H_x - H_u K) * mask: the tightening directions of the rows (H_x, H_u) of a step in
+        ``mode`` under u = u_bar - K e (module docstring; ``mask`` the tightened rows, default all).
+        The gain is asked only where a tightened row has an input part: elsewhere C = H_x * mask."""
+        tightened = np.any(Hu != 0, axis=1)
+        if mask is not None:
+            tightened &= mask
+        C = Hx - Hu @ self.gain(mode) if tightened.any() else Hx
+        return C if mask is None else C * mask[:, None]
+
+    def _cell_block(self, mode):
+        """(Hx, Hu, h, C) of a mode's joint polytope, C the tightening directions of its rows
+        (``_tightening`` with the ``tighten_rows`` mask); cached per mode key."""
         k = mode_key(mode)
         blk = self._blocks.get(k)
         if blk is None:
@@ -324,10 +350,8 @@ class TubeMPC:
             if H.shape[1] != n + m:
                 raise ValueError(f"mode {k!r} polytope has {H.shape[1]} columns, expected {n + m}")
             Hx, Hu = H[:, :n], H[:, n:]
-            C = Hx - Hu @ K
-            if self.tighten_rows is not None:
-                C = C * np.asarray(self.tighten_rows(mode), bool)[:, None]
-            blk = self._blocks[k] = (Hx, Hu, h, C)
+            mask = None if self.tighten_rows is None else np.asarray(self.tighten_rows(mode), bool)
+            blk = self._blocks[k] = (Hx, Hu, h, self._tightening(mode, Hx, Hu, mask))
         return blk
 
     def step_rows(self, mode, cell_constraints: bool, domain: bool) -> np.ndarray:
@@ -341,11 +365,10 @@ class TubeMPC:
             n, m = self.n, self.m
             parts = []
             if mode is not None:
-                K = self.gain(mode)
                 if cell_constraints:
-                    parts.append((*self._cell_block(mode, K), 0.0))
+                    parts.append((*self._cell_block(mode), 0.0))
                 if self.guards is not None:
-                    parts.append((*self._guard_block(mode, K), 3.0))
+                    parts.append((*self._guard_block(mode), 3.0))
             if domain:
                 I = np.eye(n)
                 fin_hi, fin_lo = np.isfinite(self.x_high), np.isfinite(self.x_low)
@@ -359,7 +382,7 @@ class TubeMPC:
             self._rows[key] = rows
         return rows
 
-    def _guard_block(self, mode, K):
+    def _guard_block(self, mode):
         """(Hx, Hu, h, C) of a mode's ``guards`` (all tightened; cached per mode key)."""
         k = mode_key(mode)
         blk = self._guards.get(k)
@@ -367,7 +390,7 @@ class TubeMPC:
             H, h = self.guards(mode)
             H, h = np.asarray(H, float).reshape(-1, self.n + self.m), np.asarray(h, float).ravel()
             Hx, Hu = H[:, :self.n], H[:, self.n:]
-            blk = self._guards[k] = (Hx, Hu, h, Hx - Hu @ K)
+            blk = self._guards[k] = (Hx, Hu, h, self._tightening(mode, Hx, Hu))
         return blk
 
     def fixed_tube(self, mode):
@@ -429,9 +452,10 @@ class TubeMPC:
         """Generators (n x q, q >= 1) of E_0, or None for E_0 = {0}."""
         if error_set is None or not np.size(error_set) or not np.any(error_set):
             return None
-        if self.deviation is not None:
-            raise ValueError("the network-deviation tube starts from E_0 = {0}: re-solve from the "
-                             "measured state (HybridController(reinit='always'))")
+        if self.deviation is not None or self.tube == "one_step":
+            raise ValueError(f"the {'network-deviation' if self.deviation is not None else 'one-step'}"
+                             " tube starts from E_0 = {0}: re-solve from the measured state "
+                             "(HybridController(reinit='always'))")
         return np.asarray(error_set, float).reshape(self.n, -1)
 
     def solve(self, x0, modes: Sequence, terminal: Terminal | None = None, x_ref=None, u_ref=None,
