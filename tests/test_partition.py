@@ -426,3 +426,32 @@ def test_the_compiled_rollout_locates_the_cells_and_applies_their_maps(hidden, t
             assert np.allclose(xs[k + 1], x, rtol=1e-12, atol=1e-12)
         full += len(cells) == len(U)
     assert full >= 28 and left > 0
+
+
+@pytest.mark.parametrize("hidden", [(10,), (7, 5)])
+def test_the_compiled_feedback_rollout_is_the_networks_under_the_error_feedback(hidden):
+    """``CellComplex.feedback_rollout`` against the step-by-step loop u_k = clip(u_bar_k - K_k
+    (x_k - x_bar_k)), x_{k+1} = NN(x_k, u_k) (``feedback_input``, ``ReLUNetwork.forward``):
+    the same inputs to rounding, with inputs clipped and states that leave D (the network there
+    is evaluated as it is, not at a clipped point), and the nominal's inputs left as they were."""
+    from agents.abstraction.control.controller import feedback_input
+    rng = np.random.default_rng(5)
+    net = random_net(3, hidden, n_state=2, seed=4, target="delta")
+    lo, hi = unit_domain(3)
+    cx = CellComplex(net, lo, hi, regions=[(np.eye(2), np.array([0.3, 0.2]))])
+    clipped = left = 0
+    for _ in range(20):
+        N = 15
+        x0, u_bar = rng.uniform(-1, 1, 2), rng.uniform(-0.9, 0.9, (N, 1))
+        x_bar, K = rng.uniform(-1, 1, (N, 2)), rng.normal(0, 2, (N, 1, 2))
+        kept = u_bar.copy()
+        U = cx.feedback_rollout(x0, u_bar, x_bar, K, [-0.9], [0.9])
+        np.testing.assert_array_equal(u_bar, kept)
+        x = x0
+        for k in range(N):
+            u, sat = feedback_input(u_bar[k], K[k], x, x_bar[k], np.array([-0.9]), np.array([0.9]))
+            np.testing.assert_allclose(U[k], u, rtol=1e-12, atol=1e-12)
+            clipped += sat
+            left += bool(np.any(x < lo[:2]) or np.any(x > hi[:2]))
+            x = net.forward(np.concatenate([x, u]))
+    assert clipped > 0 and left > 0

@@ -859,7 +859,8 @@ class AbstractionAgent:
         return TrajectoryTracker(mpc, self.complex.locator, self._allowed, self.x_goal, self.u_ref,
                                  lo, hi, max_iter=tr.iterations, min_horizon=cfg.control.horizon,
                                  sampling=sampling, sound_tube=self.safety.tighten in ("all", "tube"),
-                                 predict=self._predict, route_cost_factor=tr.route_cost_factor)
+                                 predict=self._predict, route_cost_factor=tr.route_cost_factor,
+                                 feedback_rollout=self.complex.feedback_rollout)
 
     def _trajectory_summary(self) -> dict | None:
         s = self.trajectory

@@ -13,6 +13,12 @@ the pattern lambda_k of clip(z_k) (the layers' pre-activations, then the region 
 the network with its units fixed to the pattern lambda_k, i.e. the affine map of the cell of
 lambda_k evaluated at z_k (eq. 19; equal to A_sigma x_k + B_sigma u_k + c_sigma up to rounding,
 also where z_k lies outside D and was clipped for the pattern alone).
+
+With gains ``Ks`` the inputs are the error feedback along a nominal (x_bar, u_bar) instead,
+u_k = clip(u_bar_k - K_k (x_k - x_bar_k), u_low, u_high) (eq. 31), written into ``U`` as the
+rollout goes: with D's bounds infinite and no region faces that is the network's own rollout
+x_{k+1} = NN(x_k, u_k) under the feedback (``CellComplex.feedback_rollout``, the shifted candidate
+of ``TrajectoryTracker.shifted_inputs``).
 """
 from __future__ import annotations
 
@@ -31,13 +37,17 @@ def _accumulate(W, v, out):
 
 
 @njit(cache=True)
-def network_rollout(x0, U, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at, sizes, Wout, bout, E, Fo):
+def network_rollout(x0, U, Ks, Xbar, u_low, u_high, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at,
+                    sizes, Wout, bout, E, Fo):
     """(xs, bits): the states x_0 .. x_N and each step's pattern bits (module docstring).
+    ``Ks`` (N, m, n), ``Xbar`` (N, n): the error feedback's gains and nominal states, U holding
+    u_bar on entry and the applied inputs on return (no feedback: ``Ks`` with no rows).
     ``F1``, ``f1``: the first layer stacked over the region faces (``CellComplex._first``);
     ``Wh``, ``bh``: the hidden layers after the first, flattened from ``Wh_at[l]``,
     ``bh_at[l]``; ``sizes``: the hidden layers' sizes; ``Wout``, ``bout``: the output layer;
     ``E``, ``Fo``: the output map x_next = E x + Fo y (``ReLUNetwork.output_map``)."""
     N, m = U.shape
+    feedback = Ks.shape[0] > 0
     n = x0.size
     d = n + m
     h1 = sizes[0]
@@ -60,6 +70,12 @@ def network_rollout(x0, U, lower, upper, F1, f1, Wh, Wh_at, bh, bh_at, sizes, Wo
     a2 = np.empty(widest)
     yout = np.empty(Wout.shape[0])
     for k in range(N):
+        if feedback:
+            for r in range(m):
+                acc = U[k, r]
+                for j in range(n):
+                    acc -= Ks[k, r, j] * (xs[k, j] - Xbar[k, j])
+                U[k, r] = min(max(acc, u_low[r]), u_high[r])
         for j in range(n):
             z[j] = xs[k, j]
         for j in range(m):

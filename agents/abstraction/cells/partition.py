@@ -249,9 +249,15 @@ class CellComplex:
         E, F = network.output_map
         flat = lambda arrays: np.concatenate([np.ravel(a) for a in arrays] or [np.zeros(0)])
         offsets = lambda arrays: np.cumsum([0] + [np.size(a) for a in arrays], dtype=np.int64)
+        layers = (flat(W[1:-1]), offsets(W[1:-1]), flat(b[1:-1]), offsets(b[1:-1]),
+                  np.array([len(bi) for bi in b[:-1]], np.int64), W[-1], b[-1], E, F)
         self._rollout_args = tuple(kernel_array(a, np.asarray(a).dtype) for a in (
-            lower, upper, *self._first[:2], flat(W[1:-1]), offsets(W[1:-1]), flat(b[1:-1]),
-            offsets(b[1:-1]), np.array([len(bi) for bi in b[:-1]], np.int64), W[-1], b[-1], E, F))
+            lower, upper, *self._first[:2], *layers))
+        # the network alone: no clipping to D, no region faces (``feedback_rollout``)
+        self._network_args = tuple(kernel_array(a, np.asarray(a).dtype) for a in (
+            np.full(d, -np.inf), np.full(d, np.inf), W[0], b[0], *layers))
+        n, m = self.n_state, self.n_input
+        self._no_feedback = (np.zeros((0, m, n)), np.zeros((0, n)), np.zeros(m), np.zeros(m))
         self.locator = Locator(self)
         # region faces that do not cut D (e.g. a box face on a domain wall) have a constant bit
         # on D: they are never used to split (and never make a vertex degenerate)
@@ -391,7 +397,7 @@ class CellComplex:
         boundary a neighbour's cell); there it stops, at k, so that every state returned is its
         predecessor's cell map applied (``TubeMPC.rollout_modes`` goes on step by step)."""
         U = kernel_array(U)
-        xs, bits = network_rollout(kernel_array(x0), U, *self._rollout_args)
+        xs, bits = network_rollout(kernel_array(x0), U, *self._no_feedback, *self._rollout_args)
         get, n = self._exact_by_bits.get, self.n_neurons
         cells = []
         for k in range(U.shape[0]):
@@ -405,6 +411,15 @@ class CellComplex:
                 self._exact_by_bits[key] = cell
             cells.append(cell)
         return xs, cells
+
+    def feedback_rollout(self, x0, u_bar, x_bar, K, u_low, u_high) -> np.ndarray:
+        """The inputs u_k = clip(u_bar_k - K_k (x_k - x_bar_k), u_low, u_high) of the network's own
+        rollout x_{k+1} = NN(x_k, u_k) from x0 under the error feedback along the nominal
+        (x_bar, u_bar) with the gains K (N, m, n) (eq. 31; ``network_rollout``, one call)."""
+        U = np.array(u_bar, float)          # a copy: the kernel writes the inputs into it
+        network_rollout(kernel_array(x0), U, kernel_array(K), kernel_array(x_bar),
+                        kernel_array(u_low), kernel_array(u_high), *self._network_args)
+        return U
 
     def bits_at(self, z) -> np.ndarray:
         """Pattern (neurons then region faces) of point(s) z."""

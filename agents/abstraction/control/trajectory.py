@@ -316,9 +316,11 @@ class TrajectoryTracker:
     def __init__(self, mpc: TubeMPC, locate, allowed, x_ref, u_ref, u_low, u_high, *,
                  terminal: Terminal | None = None, max_iter: int = 30, min_horizon: int = 20,
                  tube_tol: float = 1e-9, sampling: dict | None = None, sound_tube: bool = False,
-                 predict=None, route_cost_factor: float | None = None):
+                 predict=None, route_cost_factor: float | None = None, feedback_rollout=None):
         self.sound_tube = bool(sound_tube) and mpc.tube == "stagewise"
         self.predict = predict
+        # predict's rollout under the error feedback in one call (``CellComplex.feedback_rollout``)
+        self.feedback_rollout = feedback_rollout
         if route_cost_factor is not None and not route_cost_factor >= 1:
             raise ValueError(f"route_cost_factor must be None or >= 1, got {route_cost_factor!r}")
         self.route_cost_factor = route_cost_factor
@@ -416,9 +418,13 @@ class TrajectoryTracker:
         nominal). The rollout of the bare inputs u_bar_k.. from a perturbed x drifts away from
         the nominal where the system is unstable along it (a cart-pole's pole near upright):
         its cells, the re-solve's constraints, then lead away from the target. Without a model
-        (``predict``), the bare inputs."""
+        (``predict``), the bare inputs; with ``feedback_rollout``, in one call."""
         if self.predict is None:
             return s.u_bar[k:]
+        if self.feedback_rollout is not None:
+            K = np.array([self.mpc.gain(md) for md in s.modes[k:s.horizon]])
+            return self.feedback_rollout(x, s.u_bar[k:s.horizon], s.x_bar[k:s.horizon], K,
+                                         self.mpc.u_low, self.mpc.u_high)
         x_hat, out = np.asarray(x, float), []
         for j in range(k, s.horizon):
             u, _ = feedback_input(s.u_bar[j], self.mpc.gain(s.modes[j]), x_hat, s.x_bar[j],
