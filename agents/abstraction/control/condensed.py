@@ -95,8 +95,6 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
     nu = Nt * m + (m if joint_T else 0)
     nv = nu + (1 if (soft and terminal is not None) else 0)
     Mr, PW, dev = mpc.recursions.get(mpc, modes, keys, idx)
-    if mpc.tube == "one_step":      # E_i = W alone: only W's n generator columns are in use
-        PW = np.ascontiguousarray(PW[:, :, :2 * n])
     # rows per step i: the cell of sigma_i (i < Nt, ``cell_constraints``), its guards, the
     # domain (i > 0), the terminal set (i = Nt); each row as [h_x, h_u, h, c, kind] with
     # c = (h_x - K' h_u) * mask its tightening direction (kind 0 cell, 1 domain, 2 terminal,
@@ -181,23 +179,26 @@ class Recursions:
 
     def get(self, mpc, modes, keys, idx):
         """(Mr, PW, dev) over ``modes`` (their ``keys``, their slots ``idx`` in
-        ``mpc.step_table``): Mr (N+1, n+1, n+N m+1), PW (N+1, n, n+N n), dev (N, n)."""
+        ``mpc.step_table``): Mr (N+1, n+1, n+N m+1), PW (N+1, n, n+N n; the one-step
+        tube 2n), dev (N, n)."""
         n, m, Nt = mpc.n, mpc.m, len(modes)
+        # PW's columns in use after k steps: Phi's n and W's k n (the one-step tube's W alone)
+        width = (lambda k: 2 * n) if mpc.tube == "one_step" else (lambda k: n + k * n)
         hit = self._prefix.get(keys)
         if hit is not None:
             _, Mr, PW, dev = hit
             cols = np.r_[np.arange(n + Nt * m), Mr.shape[2] - 1]
             return (np.ascontiguousarray(Mr[:Nt + 1][:, :, cols]),
-                    np.ascontiguousarray(PW[:Nt + 1, :, :n + Nt * n]), dev[:Nt].copy())
+                    np.ascontiguousarray(PW[:Nt + 1, :, :width(Nt)]), dev[:Nt].copy())
         k0 = next((k for k in range(Nt - 1, 0, -1) if keys[:k] in self._prefix), 0)
         Mr = np.zeros((Nt + 1, n + 1, n + Nt * m + 1))
-        PW = np.zeros((Nt + 1, n, n + Nt * n))
+        PW = np.zeros((Nt + 1, n, width(Nt)))
         dev = np.zeros((Nt, n))
         if k0:
             _, M0, P0, d0 = self._prefix[keys[:k0]]
             Mr[:k0 + 1, :, :n + k0 * m] = M0[:k0 + 1, :, :n + k0 * m]
             Mr[:k0 + 1, :, -1] = M0[:k0 + 1, :, -1]
-            PW[:k0 + 1, :, :n + k0 * n] = P0[:k0 + 1, :, :n + k0 * n]
+            PW[:k0 + 1, :, :width(k0)] = P0[:k0 + 1, :, :width(k0)]
             dev[:k0] = d0[:k0]
         else:
             Mr[0, :n, :n] = np.eye(n)
