@@ -128,7 +128,7 @@ def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> C
     (M, Hc, Fx, fc, Fr, Fu, Cz, cz, dd, Gm, gm, Gx, t0, box0, lb, ub, Mall) = condensed_arrays(
         Mr, PW, Nt, nv, nu, mpc.Q, mpc.P, mpc.R, mpc.soft_weight, rows, rstep, Kst,
         np.arange(Kst.shape[0]), mpc.u_low, mpc.u_high, mpc.tighten_inputs, fixed,
-        kernel_array(Zfix) if fixed else np.zeros((n, 0)))
+        kernel_array(Zfix) if fixed else np.zeros((n, 0)), table.Ac, table.B, idx)
     # Rows equal in (G, Gx) (e.g. a cell's state bound and the domain wall on the same
     # coordinate) bound the same affine function of (v, x0): the QP keeps one of each group,
     # with the least right-hand side of the group at each solve (same feasible set).

@@ -8,7 +8,8 @@ the benchmarks; compiled, the same loops take a tenth of that. Three kernels:
 * :func:`recursion_steps`: the prediction and tube recursions of ``condensed.Recursions``
   (M_{i+1} = [A_i c_i; 0 1] M_i, Phi_{i+1} = A_K,i Phi_i, W_i = diag(eps + D_i), D_i the
   network-deviation bound of ``model.deviation`` on sigma_i + E_i);
-* :func:`condensed_arrays`: the cost (33) as H, f's maps and the part free of v, the rows of
+* :func:`condensed_arrays`: the cost (33) as H, f's maps and the part free of v (its blocks by
+  backward recursions over the steps, :func:`_cost_blocks`: O(N^2) in the horizon), the rows of
   every step condensed onto v and x_0, their tightenings for E_0 = {0}, the maps of E_0's
   generators, the tightened input box;
 * :func:`group_equal_rows`: the rows equal in (G, G_x), grouped (``condensed``).
@@ -122,10 +123,163 @@ def recursion_steps(Mr, PW, dev, start, idx, Ac, B, AK, eps, one_step, use_dev, 
 
 
 @njit(cache=True)
+def _mat_t_mat(X, Y, out):
+    """out = X' Y, each entry accumulated over X's rows in order."""
+    out[:] = 0.0
+    for k in range(X.shape[0]):
+        for a in range(X.shape[1]):
+            f = X[k, a]
+            if f != 0.0:
+                for b in range(Y.shape[1]):
+                    out[a, b] += f * Y[k, b]
+
+
+@njit(cache=True)
+def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
+    """The blocks of the cost (33) over steps 1..Nt, x_i = S_i x0 + T_i v + d_i (M_i = [S_i T_i
+    .. d_i]), weights W_i = Q (i < Nt) and P (i = Nt), with T_i's block j = Phi(i, j+1) B_j
+    (Phi(i, j) = A_{i-1} ... A_j, identity for i = j): by the backward recursions
+
+        Lam_j = W_j + A_j' Lam_{j+1} A_j,  Om_j = W_j + A_j' Om_{j+1},  lam_j = W_j d_j + A_j' lam_{j+1}
+
+    from Lam_Nt = Om_Nt = P, lam_Nt = P d_Nt (the sums over i >= j of Phi(i, j)' W_i Phi(i, j),
+    Phi(i, j)' W_i and Phi(i, j)' W_i d_i), the input blocks j, k <= j read
+
+        (T'WT)_jk = B_j' Lam_{j+1} A_j ... A_{k+1} B_k,  (T'WS)_j = B_j' Lam_{j+1} S_{j+1},
+        (T'Wd)_j = B_j' lam_{j+1},  (sum_i T_i' W_i)_j = B_j' Om_{j+1}
+
+    (O(N^2 n^2 m), not the O(N^3) of summing M_i' W_i M_i); the state parts S'WS, S'W, S'Wd,
+    d'Wd and sum_i W_i d_i are summed over i directly.
+    Returns (T'WT, T'WS, T'Wd, sum T'W, S'WS, sum S'W, S'Wd, d'Wd, sum W d)."""
+    n = Q.shape[0]
+    m = B.shape[2]
+    nz = M.shape[2]
+    nT = Nt * m
+    TWT = np.zeros((nT, nT))
+    TWS = np.zeros((nT, n))
+    TWd = np.zeros(nT)
+    TW = np.zeros((nT, n))
+    SWS = np.zeros((n, n))
+    SW = np.zeros((n, n))
+    SWd = np.zeros(n)
+    dW = np.zeros(n)
+    dWd = 0.0
+    WS = np.empty((n, n))
+    Wd = np.empty(n)
+    for i in range(1, Nt + 1):            # WS = W_i S_i, Wd = W_i d_i
+        Wt = P if i == Nt else Q
+        for a in range(n):
+            for b in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += Wt[a, c] * M[i, c, b]
+                WS[a, b] = acc
+            acc = 0.0
+            for c in range(n):
+                acc += Wt[a, c] * M[i, c, nz - 1]
+            Wd[a] = acc
+        for a in range(n):
+            dW[a] += Wd[a]
+            dWd += M[i, a, nz - 1] * Wd[a]
+            acc = 0.0
+            for c in range(n):
+                acc += M[i, c, a] * Wd[c]
+            SWd[a] += acc
+            for b in range(n):
+                acc = 0.0
+                acc2 = 0.0
+                for c in range(n):
+                    acc += M[i, c, a] * WS[c, b]
+                    acc2 += M[i, c, a] * Wt[c, b]
+                SWS[a, b] += acc
+                SW[a, b] += acc2
+    Lam = P.copy()
+    Om = P.copy()
+    lam = np.zeros(n)
+    for a in range(n):
+        for c in range(n):
+            lam[a] += P[a, c] * M[Nt, c, nz - 1]
+    G = np.empty((m, n))
+    G2 = np.empty((m, n))
+    AtL = np.empty((n, n))
+    tmp = np.empty((n, n))
+    new = np.empty(n)
+    for j in range(Nt - 1, -1, -1):
+        Bj = B[idx[j]]
+        _mat_t_mat(Bj, Lam, G)            # G = B_j' Lam_{j+1}
+        for a in range(m):
+            r = j * m + a
+            for b in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += G[a, c] * M[j + 1, c, b]
+                TWS[r, b] = acc
+                acc = 0.0
+                for c in range(n):
+                    acc += Bj[c, a] * Om[c, b]
+                TW[r, b] = acc
+            acc = 0.0
+            for c in range(n):
+                acc += Bj[c, a] * lam[c]
+            TWd[r] = acc
+        G2[:] = G
+        for k in range(j, -1, -1):        # (T'WT)_jk = G A_j ... A_{k+1} B_k
+            if k < j:
+                A = Ac[idx[k + 1]]
+                for a in range(m):
+                    for b in range(n):
+                        acc = 0.0
+                        for c in range(n):
+                            acc += G2[a, c] * A[c, b]
+                        G[a, b] = acc
+                G2[:] = G
+            Bk = B[idx[k]]
+            for a in range(m):
+                for b in range(m):
+                    acc = 0.0
+                    for c in range(n):
+                        acc += G2[a, c] * Bk[c, b]
+                    TWT[j * m + a, k * m + b] = acc
+                    TWT[k * m + b, j * m + a] = acc
+        if j >= 1:                        # Lam_j, Om_j, lam_j
+            A = Ac[idx[j]]
+            for a in range(n):
+                for b in range(n):
+                    acc = 0.0
+                    for c in range(n):
+                        acc += A[c, a] * Lam[c, b]
+                    AtL[a, b] = acc
+            for a in range(n):
+                for b in range(n):
+                    acc = Q[a, b]
+                    for c in range(n):
+                        acc += AtL[a, c] * A[c, b]
+                    tmp[a, b] = acc
+            for a in range(n):
+                for b in range(n):
+                    acc = Q[a, b]
+                    for c in range(n):
+                        acc += A[c, a] * Om[c, b]
+                    AtL[a, b] = acc
+            for a in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += Q[a, c] * M[j, c, nz - 1]
+                for c in range(n):
+                    acc += A[c, a] * lam[c]
+                new[a] = acc
+            Lam[:] = tmp
+            Om[:] = AtL
+            lam[:] = new
+    return TWT, TWS, TWd, TW, SWS, SW, SWd, dWd, dW
+
+
+@njit(cache=True)
 def condensed_arrays(Mr, PW, Nt, nv, nu, Q, P, R, soft_weight, rows, rstep, Kst, kst, u_low,
-                     u_high, tighten_inputs, fixed, Zfix):
+                     u_high, tighten_inputs, fixed, Zfix, Ac, B, idx):
     """The arrays of ``condensed.condense`` (its comments give each one's meaning): from the
-    recursion (Mr, PW; PW's columns those of the tube in use), the rows [h_x, h_u, h, c, kind]
+    recursion (Mr, PW; PW's columns those of the tube in use; ``Ac``, ``B`` the step table's maps,
+    ``idx`` each step's slot), the rows [h_x, h_u, h, c, kind]
     of every step (``rstep``: each row's step), the gains ``Kst`` of the input-box steps ``kst``
     and, with ``fixed``, the fixed tube's generators ``Zfix``.
 
@@ -141,50 +295,21 @@ def condensed_arrays(Mr, PW, Nt, nv, nu, Q, P, R, soft_weight, rows, rstep, Kst,
             for c in range(ncm):
                 M[i, a, c] = Mr[i, a, c]
             M[i, a, nz - 1] = Mr[i, a, Mr.shape[2] - 1]
-    # cost (33) over steps 1..Nt (weight Q, P at Nt): gram = sum_i M_i' W_i M_i,
-    # MW = sum_i M_i' W_i, dW = sum_i W_i d_i
-    gram = np.zeros((nz, nz))
-    MW = np.zeros((nz, n))
-    dW = np.zeros(n)
-    WM = np.zeros((n, nz))
-    for i in range(1, Nt + 1):
-        Wt = P if i == Nt else Q
-        used = n + i * m                  # M_i's nonzero columns: these and the affine one
-        WM[:] = 0.0
-        for a in range(n):
-            for b in range(n):
-                f = Wt[a, b]
-                if f != 0.0:
-                    for c in range(used):
-                        WM[a, c] += f * M[i, b, c]
-                    WM[a, nz - 1] += f * M[i, b, nz - 1]
-        for kk in range(used + 1):
-            k = kk if kk < used else nz - 1
-            for a in range(n):
-                f = M[i, a, k]
-                if f != 0.0:
-                    for c in range(used):
-                        gram[k, c] += f * WM[a, c]
-                    gram[k, nz - 1] += f * WM[a, nz - 1]
-                    for b in range(n):
-                        MW[k, b] += f * Wt[a, b]
-        for a in range(n):
-            acc = 0.0
-            for b in range(n):
-                acc += Wt[a, b] * M[i, b, nz - 1]
-            dW[a] += acc
-    Hc = np.empty((nv, nv))
-    Fx = np.empty((nv, n))
-    fc = np.empty(nv)
-    Fr = np.empty((nv, n))
+    # cost (33) over steps 1..Nt (weight Q, P at Nt), by blocks (``_cost_blocks``)
+    TWT, TWS, TWd, TW, SWS, SW, SWd, dWd, dW = _cost_blocks(M, Ac, B, idx, Nt, Q, P)
+    Hc = np.zeros((nv, nv))
+    Fx = np.zeros((nv, n))
+    fc = np.zeros(nv)
+    Fr = np.zeros((nv, n))
     Fu = np.zeros((nv, m))
-    for r in range(nv):
-        for c in range(nv):
-            Hc[r, c] = gram[n + r, n + c]
+    nT = Nt * m
+    for r in range(nT):
+        for c in range(nT):
+            Hc[r, c] = TWT[r, c]
         for c in range(n):
-            Fx[r, c] = gram[n + r, c]
-            Fr[r, c] = -MW[n + r, c]
-        fc[r] = gram[n + r, nz - 1]
+            Fx[r, c] = TWS[r, c]
+            Fr[r, c] = -TW[r, c]
+        fc[r] = TWd[r]
     nR = nu // m
     for blk in range(nR):
         for a in range(m):
@@ -204,15 +329,15 @@ def condensed_arrays(Mr, PW, Nt, nv, nu, Q, P, R, soft_weight, rows, rstep, Kst,
     cz = np.zeros(2 * n + m)
     for a in range(n):
         for b in range(n):
-            Cz[a, b] = gram[a, b]
-            Cz[a, n + b] = -2.0 * MW[a, b]
+            Cz[a, b] = SWS[a, b]
+            Cz[a, n + b] = -2.0 * SW[a, b]
             Cz[n + a, n + b] = (Nt - 1) * Q[a, b] + P[a, b]
-        cz[a] = 2.0 * gram[a, nz - 1]
+        cz[a] = 2.0 * SWd[a]
         cz[n + a] = -2.0 * dW[a]
     for a in range(m):
         for b in range(m):
             Cz[2 * n + a, 2 * n + b] = nR * R[a, b]
-    dd = gram[nz - 1, nz - 1]
+    dd = dWd
     # rows: x_i = S_i x0 + T_i v + d_i, so a row (hx, hu) of step i reads
     # (hx T_i + hu at input block i [- slack]) v <= h - hx d_i - (hx S_i) x0
     nr = rows.shape[0]
