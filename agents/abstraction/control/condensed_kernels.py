@@ -123,15 +123,17 @@ def recursion_steps(Mr, PW, dev, start, idx, Ac, B, AK, eps, one_step, use_dev, 
 
 
 @njit(cache=True)
-def _mat_t_mat(X, Y, out):
-    """out = X' Y, each entry accumulated over X's rows in order."""
-    out[:] = 0.0
-    for k in range(X.shape[0]):
-        for a in range(X.shape[1]):
-            f = X[k, a]
-            if f != 0.0:
-                for b in range(Y.shape[1]):
-                    out[a, b] += f * Y[k, b]
+def _add_product(X, Y, out, transpose):
+    """out += X Y (X' Y with ``transpose``), each entry accumulated from its value over the inner
+    index in order."""
+    rows = X.shape[1] if transpose else X.shape[0]
+    inner = X.shape[0] if transpose else X.shape[1]
+    for a in range(rows):
+        for b in range(Y.shape[1]):
+            acc = out[a, b]
+            for c in range(inner):
+                acc += (X[c, a] if transpose else X[a, c]) * Y[c, b]
+            out[a, b] = acc
 
 
 @njit(cache=True)
@@ -168,12 +170,9 @@ def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
     Wd = np.empty(n)
     for i in range(1, Nt + 1):            # WS = W_i S_i, Wd = W_i d_i
         Wt = P if i == Nt else Q
+        WS[:] = 0.0
+        _add_product(Wt, M[i, :, :n], WS, False)
         for a in range(n):
-            for b in range(n):
-                acc = 0.0
-                for c in range(n):
-                    acc += Wt[a, c] * M[i, c, b]
-                WS[a, b] = acc
             acc = 0.0
             for c in range(n):
                 acc += Wt[a, c] * M[i, c, nz - 1]
@@ -206,7 +205,8 @@ def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
     new = np.empty(n)
     for j in range(Nt - 1, -1, -1):
         Bj = B[idx[j]]
-        _mat_t_mat(Bj, Lam, G)            # G = B_j' Lam_{j+1}
+        G[:] = 0.0
+        _add_product(Bj, Lam, G, True)    # G = B_j' Lam_{j+1}
         for a in range(m):
             r = j * m + a
             for b in range(n):
@@ -225,13 +225,8 @@ def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
         G2[:] = G
         for k in range(j, -1, -1):        # (T'WT)_jk = G A_j ... A_{k+1} B_k
             if k < j:
-                A = Ac[idx[k + 1]]
-                for a in range(m):
-                    for b in range(n):
-                        acc = 0.0
-                        for c in range(n):
-                            acc += G2[a, c] * A[c, b]
-                        G[a, b] = acc
+                G[:] = 0.0
+                _add_product(G2, Ac[idx[k + 1], :n, :n], G, False)
                 G2[:] = G
             Bk = B[idx[k]]
             for a in range(m):
@@ -242,25 +237,13 @@ def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
                     TWT[j * m + a, k * m + b] = acc
                     TWT[k * m + b, j * m + a] = acc
         if j >= 1:                        # Lam_j, Om_j, lam_j
-            A = Ac[idx[j]]
-            for a in range(n):
-                for b in range(n):
-                    acc = 0.0
-                    for c in range(n):
-                        acc += A[c, a] * Lam[c, b]
-                    AtL[a, b] = acc
-            for a in range(n):
-                for b in range(n):
-                    acc = Q[a, b]
-                    for c in range(n):
-                        acc += AtL[a, c] * A[c, b]
-                    tmp[a, b] = acc
-            for a in range(n):
-                for b in range(n):
-                    acc = Q[a, b]
-                    for c in range(n):
-                        acc += A[c, a] * Om[c, b]
-                    AtL[a, b] = acc
+            A = Ac[idx[j], :n, :n]
+            AtL[:] = 0.0
+            _add_product(A, Lam, AtL, True)
+            tmp[:] = Q
+            _add_product(AtL, A, tmp, False)          # Lam_j
+            AtL[:] = Q
+            _add_product(A, Om, AtL, True)            # Om_j
             for a in range(n):
                 acc = 0.0
                 for c in range(n):
