@@ -690,7 +690,8 @@ def test_the_one_step_tube_asks_a_cells_gain_only_where_it_enters_the_qp():
                        tighten_rows=lambda mode: mask, tighten_inputs=tighten_inputs)
 
     x0, x_ref = np.array([0.5, 0.2]), np.array([1.5, 0.0])
-    for mask, tighten_inputs, asks in ((state_rows, False, False), (np.ones(len(h), bool), False, True),
+    every_row = np.ones(len(h), bool)
+    for mask, tighten_inputs, asks in ((state_rows, False, False), (every_row, False, True),
                                        (state_rows, True, True)):
         asked.clear()
         lazy, ref = mpc_with(gain, mask, tighten_inputs), mpc_with(K, mask, tighten_inputs)

@@ -142,7 +142,8 @@ def _cost_blocks(M, Ac, B, idx, Nt, Q, P):
     .. d_i]), weights W_i = Q (i < Nt) and P (i = Nt), with T_i's block j = Phi(i, j+1) B_j
     (Phi(i, j) = A_{i-1} ... A_j, identity for i = j): by the backward recursions
 
-        Lam_j = W_j + A_j' Lam_{j+1} A_j,  Om_j = W_j + A_j' Om_{j+1},  lam_j = W_j d_j + A_j' lam_{j+1}
+        Lam_j = W_j + A_j' Lam_{j+1} A_j,   Om_j = W_j + A_j' Om_{j+1},
+        lam_j = W_j d_j + A_j' lam_{j+1}
 
     from Lam_Nt = Om_Nt = P, lam_Nt = P d_Nt (the sums over i >= j of Phi(i, j)' W_i Phi(i, j),
     Phi(i, j)' W_i and Phi(i, j)' W_i d_i), the input blocks j, k <= j read

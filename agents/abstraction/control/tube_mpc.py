@@ -453,9 +453,9 @@ class TubeMPC:
         if error_set is None or not np.size(error_set) or not np.any(error_set):
             return None
         if self.deviation is not None or self.tube == "one_step":
-            raise ValueError(f"the {'network-deviation' if self.deviation is not None else 'one-step'}"
-                             " tube starts from E_0 = {0}: re-solve from the measured state "
-                             "(HybridController(reinit='always'))")
+            tube = "one-step" if self.deviation is None else "network-deviation"
+            raise ValueError(f"the {tube} tube starts from E_0 = {{0}}: re-solve from the "
+                             "measured state (HybridController(reinit='always'))")
         return np.asarray(error_set, float).reshape(self.n, -1)
 
     def solve(self, x0, modes: Sequence, terminal: Terminal | None = None, x_ref=None, u_ref=None,
