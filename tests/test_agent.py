@@ -343,7 +343,7 @@ def test_the_gains_no_control_step_asks_are_reported_after_the_episode(pendulum_
         run_episode(env, agent, seed=5)
         assert set(agent._gains) == before                 # no step asked a gain
         n, ctl = agent.network.n_neurons, agent.config.control
-        used = {md.key[:n]: md for md in agent.mpc.modes_used()}
+        used = {md.key[:n]: md for md in agent.mpc.modes_used().values()}
         assert set(used) - before
         summaries = agent.gain_summaries()
         assert set(used) | before <= set(summaries)

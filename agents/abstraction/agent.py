@@ -640,14 +640,21 @@ class AbstractionAgent:
         pattern (``RobustGain.summary``: source, gamma, rho, margins). A QP whose tube the gain
         does not enter (``TubeMPC.gain_in_tube``: the one-step tube with an untightened input
         box) leaves its cells' gains unasked in the control steps; they are computed here, off
-        the control loop."""
-        mpcs = [self.mpc, *(self._controller.best_effort or [])]
-        if self._tracker is not None:
-            mpcs.append(self._tracker.mpc)
-        for mpc in mpcs:
-            for mode in mpc.modes_used():
-                self._gain(mode)
+        the control loop; also those of the controllers this one replaced (another tube size,
+        another configuration tried on the same network)."""
+        met = dict(self._modes_met)
+        for mpc in self._controller_mpcs():
+            met.update(mpc.modes_used())
+        for mode in met.values():
+            self._gain(mode)
         return {k: g.summary() for k, g in self._gains.items()}
+
+    def _controller_mpcs(self) -> list:
+        """The current controller's TubeMPCs: its own, the best-effort ones, the tracker's."""
+        if self._controller is None:
+            return []
+        tracker = [self._tracker.mpc] if self._tracker is not None else []
+        return [self._controller.mpc, *(self._controller.best_effort or []), *tracker]
 
     def _collect(self, seed, progress):
         """(X, U, X_next, source) from the env by ``data.source``; "uniform" explores instead on
@@ -693,6 +700,8 @@ class AbstractionAgent:
                                             regions=regions if cfg.cells.refine_regions else None)
             self.plan_labels = label_cells(self.plan_complex, task, initial_input=self.u_ref)
         self._gains: dict = {}          # per neuron pattern; kept when the tube is re-sized
+        self._modes_met: dict = {}      # the cells the replaced controllers met (gain_summaries)
+        self._controller = self._tracker = None         # (those of another network)
         self._build_controller()
         # the waypoints along the plan: built once, kept when the tube is re-sized
         ratio = cfg.planning.position_weight_ratio
@@ -732,6 +741,8 @@ class AbstractionAgent:
     def _build_controller(self):
         """Weights, per-cell minimax gains, the safety policy, the tube-MPC and the hybrid
         controller for eps; the edge cost (and heuristic) of the planner."""
+        for mpc in self._controller_mpcs():     # the cells the replaced controller met
+            self._modes_met.update(mpc.modes_used())
         cfg, task = self.config, self.task
         ctl = cfg.control
         n, m = task.n_state, task.n_action

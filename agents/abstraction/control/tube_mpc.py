@@ -324,10 +324,10 @@ class TubeMPC:
             self._modes[k] = mode
         return abc
 
-    def modes_used(self) -> list:
-        """Every mode whose map a QP of this MPC has used (its gain may not have been asked:
-        ``gain_in_tube``)."""
-        return list(self._modes.values())
+    def modes_used(self) -> dict:
+        """Every mode whose map a QP of this MPC has used, by mode key (its gain may not have been
+        asked: ``gain_in_tube``)."""
+        return dict(self._modes)
 
     def _tightening(self, mode, Hx, Hu, mask=None) -> np.ndarray:
         """C = (H_x - H_u K) * mask: the tightening directions of the rows (H_x, H_u) of a step in
