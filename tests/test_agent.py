@@ -330,7 +330,7 @@ def test_the_gains_no_control_step_asks_are_reported_after_the_episode(pendulum_
     """Under the one-step tube with the safety rows tightened (the leg's scheme) no control step
     needs a cell's gain (u = u_bar_0 on a nominal re-solved at the measured state): an episode
     asks none, and ``gain_summaries`` (results.json's "gains") then gives every cell the QPs used
-    its minimax gain, robust_gain's for that cell."""
+    its minimax gain, robust_gain's for that cell -- also after the controller was rebuilt."""
     from agents.abstraction.control.minimax import robust_gain
     env, agent, _ = pendulum_agent
     config = agent.config
@@ -345,6 +345,7 @@ def test_the_gains_no_control_step_asks_are_reported_after_the_episode(pendulum_
         n, ctl = agent.network.n_neurons, agent.config.control
         used = {md.key[:n]: md for md in agent.mpc.modes_used().values()}
         assert set(used) - before
+        agent._build_controller()           # replaced, as for another tube size: cells kept
         summaries = agent.gain_summaries()
         assert set(used) | before <= set(summaries)
         Qg, Rg = np.diag(ctl.gain_q), np.diag(ctl.gain_r)
