@@ -329,12 +329,23 @@ class DenseQP:
     """``min 0.5 v'Hv + f'v  s.t.  A v <= b, lb <= v <= ub`` with H and A fixed across solves.
 
     ``solve(f, b, lb, ub)`` returns a :class:`QPResult` like :func:`solve_qp` (same statuses, never
-    raises for solver failures).  DAQP: one workspace (``daqp.Model``) set up at the first solve and
-    updated with the new vectors afterwards, each solve cold-started (empty active set).  A primal
-    warm start ``x0`` uses :func:`solve_qp`.  The qpsolvers back-ends (any other of
-    :func:`installed_solvers`) use :func:`solve_qp` with H and A converted once to the solver's
-    format (CSC for the sparse-only solvers).  Not thread-safe (one workspace); copies drop the
-    workspace.
+    raises for solver failures).  DAQP: the QP is handed to it in least-distance form, computed
+    here once with LAPACK (:meth:`_least_distance`), and one workspace (``daqp.Model``) is set up
+    at the first solve and updated with the new vectors afterwards, each solve cold-started (empty
+    active set).  A primal warm start ``x0`` uses :func:`solve_qp`.  The qpsolvers back-ends (any
+    other of :func:`installed_solvers`) use :func:`solve_qp` with H and A converted once to the
+    solver's format (CSC for the sparse-only solvers).  Not thread-safe (one workspace); copies
+    drop the workspace.
+
+    **Least-distance form.**  With H = L L' (Cholesky) and g = L^{-1} f, the variables
+    y = L' v + g turn the objective into 0.5 |y|^2 - 0.5 |g|^2 and the constraints into
+    lb + L^{-T} g <= L^{-T} y <= ub + L^{-T} g (the bounds become rows) and
+    A L^{-T} y <= b + A L^{-T} g; v = L^{-T} (y - g).  DAQP transforms every QP to this form
+    itself (its setup: the inverse factor and its product with A, in plain loops; ~90% of a one-shot
+    solve and half of a re-solved condensed QP of parking's 60-step trajectory); handed the
+    least-distance form (H = I: its diagonal path, a copy), it runs the same iterations, and the
+    product costs one triangular solve (BLAS ``trsm``), a third of DAQP's time.  The
+    multipliers are those of the original rows (bounds first), as DAQP's are.
     """
 
     def __init__(self, H, A, *, solver: str = "daqp"):
@@ -346,14 +357,31 @@ class DenseQP:
         self.A = np.ascontiguousarray(np.zeros((0, nv)) if A is None else A, dtype=float).reshape(-1, nv)
         self.solver = solver
         self._model = None
+        self._ldp = None            # (L, [L^{-T}; A L^{-T}]) of the least-distance form
         self._sense = None
         self._oneshot = solver != "daqp"
         self._mats = None           # (H, A) in the qpsolvers back-end's format
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state["_model"] = state["_mats"] = None
+        state["_model"] = state["_mats"] = state["_ldp"] = None
         return state
+
+    def _least_distance(self):
+        """(L, M) of the least-distance form (class docstring): L the Cholesky factor of H and
+        M = [I; A] L^{-T}, by one triangular solve; None where H is not positive definite."""
+        import scipy.linalg as sla
+
+        try:
+            L = np.linalg.cholesky(self.H)
+        except np.linalg.LinAlgError:
+            return None
+        nv = self.H.shape[0]
+        rows = np.vstack([np.eye(nv), self.A])
+        M = sla.solve_triangular(L, rows.T, lower=True, check_finite=False).T
+        if not np.isfinite(M).all():
+            return None
+        return L, np.ascontiguousarray(M)
 
     def solve(self, f, b, lb, ub, x0=None) -> QPResult:
         if self.solver != "daqp":
@@ -364,26 +392,30 @@ class DenseQP:
         if self._oneshot or x0 is not None:
             return solve_qp(self.H, f, self.A, b, lb, ub, solver=self.solver, x0=x0)
         import daqp
+        import scipy.linalg as sla
 
         f = np.ascontiguousarray(f, dtype=float)
         if (lb > ub).any():
             return QPResult("infeasible", None, np.inf, 0, "daqp", 0.0, "lb>ub")
         t0 = time.perf_counter()
-        if self._model is None:
-            bupper, blower = _daqp_bounds(b, lb, ub)
-        else:  # the workspace's bound vectors, refilled in place (row lower bounds stay -inf)
-            nv = lb.size
-            bupper, blower = self._bupper, self._blower
-            np.minimum(ub, _INF, out=bupper[:nv])
-            np.minimum(b, _INF, out=bupper[nv:])
-            np.maximum(lb, -_INF, out=blower[:nv])
+        if self._ldp is None:
+            self._ldp = self._least_distance()
+            if self._ldp is None:   # H not positive definite: DAQP's own handling, one-shot
+                self._oneshot = True
+                return solve_qp(self.H, f, self.A, b, lb, ub, solver="daqp")
+        L, M = self._ldp
+        nv = lb.size
+        g = sla.solve_triangular(L, f, lower=True, check_finite=False)
+        shift = M @ g
+        bupper = np.minimum(np.concatenate([ub, b]) + shift, _INF)
+        blower = np.maximum(np.concatenate([lb, np.full(b.size, -np.inf)]) + shift, -_INF)
         try:
             if self._model is None:
                 self._sense = np.zeros(bupper.size, dtype=np.int32)
-                self._bupper, self._blower = bupper, blower
                 model = daqp.Model()
-                flag, _ = model.setup(self.H, f, self.A, bupper, blower, self._sense.copy())
-                if flag < 0:  # e.g. H not positive definite: one-shot solves from now on
+                flag, _ = model.setup(np.eye(nv), np.zeros(nv), M, bupper, blower,
+                                      self._sense.copy())
+                if flag < 0:
                     self._oneshot = True
                     return solve_qp(self.H, f, self.A, b, lb, ub, solver="daqp")
                 self._model = model
@@ -391,14 +423,16 @@ class DenseQP:
             # active set was measured to report "optimal" for an infeasible QP.  The first solve
             # goes through update too: a solve right after setup differs from one after update
             # in the last bits, and a result must not depend on whether the QP was cached
-            self._model.update(f=f, bupper=bupper, blower=blower, sense=self._sense.copy())
-            x, fval, flag, info = self._model.solve()
+            self._model.update(bupper=bupper, blower=blower, sense=self._sense.copy())
+            y, fval, flag, info = self._model.solve()
         except Exception as exc:  # solver crashed: report, never propagate
             self._model = None
             return QPResult("error", None, np.inf, 0, "daqp", time.perf_counter() - t0, repr(exc))
         status = _DAQP_STATUS.get(int(flag), "error")
-        x = np.array(x, dtype=float) if status == "optimal" else None
+        if status not in ("optimal", "infeasible"):   # e.g. cycling: DAQP on the QP as posed
+            return solve_qp(self.H, f, self.A, b, lb, ub, solver="daqp")
+        x = M[:nv] @ (np.asarray(y, dtype=float) - g) if status == "optimal" else None
         if x is not None and not np.isfinite(x).all():
             status, x = "error", None
-        return QPResult(status, x, float(fval) if x is not None else np.inf,
+        return QPResult(status, x, float(fval) - 0.5 * float(g @ g) if x is not None else np.inf,
                         int(info.get("iterations", -1)), "daqp", time.perf_counter() - t0, int(flag))
