@@ -15,9 +15,13 @@ side by side.
 :class:`DenseQP` holds a QP whose H and A are fixed while f, b, lb, ub change (the condensed
 tube-MPC QP of one mode sequence, re-solved every control step): with DAQP it keeps one solver
 workspace, so the factorisation of H and the constraint transform are done once (a one-shot
-``daqp.solve`` spends ~90% of its time there); each solve starts from an empty active set, as a
-one-shot solve does (a warm start from the previous active set was tried and rejected: DAQP 0.11
-then reported "optimal" for an infeasible QP).
+``daqp.solve`` spends ~90% of its time there), and hands DAQP the least-distance form it would
+compute itself, by one triangular solve (its own transform runs in plain loops); each solve starts
+from an empty active set, as a one-shot solve does (a warm start from the previous active set was
+tried and rejected: DAQP 0.11 then reported "optimal" for an infeasible QP; and a re-solve from
+the measured state, started from the previous step's working set shifted, ran 77 iterations
+instead of 82 on parking's trajectory: its rollout enters other cells, and each active row the
+guess misses costs several).
 
 Every status check of the control code goes through :class:`QPResult.status`, one of
 ``"optimal"``, ``"infeasible"``, ``"unbounded"``, ``"max_iter"``, ``"inaccurate"``, ``"error"``.
