@@ -73,6 +73,35 @@ def test_infeasible_qp_is_reported_infeasible(solver):
     np.testing.assert_allclose(res.x, [-0.5, -0.5], atol=1e-6)
 
 
+def test_the_least_distance_form_has_daqps_solution_on_the_qp_as_posed():
+    # DenseQP hands DAQP [I; A] L^{-T} (H = L L') and maps y back to v: on random strictly convex
+    # QPs with finite, half-infinite and infinite bounds it must give the one-shot DAQP solve of
+    # the original (H, f, A) -- the point, the objective 0.5 v'Hv + f'v, the status -- and keep
+    # doing so when re-solved with new vectors (a wrong shift of b, lb, ub by [I; A] L^{-T} g,
+    # or a dropped -0.5 |g|^2, fails here)
+    rng = np.random.default_rng(3)
+    for k in range(20):
+        nv, nr = 6, 15
+        F = rng.standard_normal((nv, nv))
+        H = F @ F.T + 0.5 * np.eye(nv)
+        A = rng.standard_normal((nr, nv))
+        qp = DenseQP(H, A)
+        for _ in range(2):
+            f, b = rng.standard_normal(nv) * 3, rng.uniform(-0.5, 2.0, nr)
+            b[0] = np.inf
+            lb, ub = np.full(nv, -0.8), np.full(nv, 0.8)
+            lb[1], ub[2] = -np.inf, np.inf
+            mine, ref = qp.solve(f, b, lb, ub), solve_qp(H, f, A, b, lb, ub, solver="daqp")
+            assert mine.status == ref.status
+            if ref.ok:
+                np.testing.assert_allclose(mine.x, ref.x, atol=1e-7)
+                assert mine.objective == pytest.approx(0.5 * ref.x @ H @ ref.x + f @ ref.x,
+                                                       rel=1e-8, abs=1e-10)
+    statuses = {DenseQP(np.eye(2), [[1.0, 1.0]]).solve(np.zeros(2), np.array([b]), -np.ones(2),
+                                                       np.ones(2)).status for b in (-3.0, 0.5)}
+    assert statuses == {"infeasible", "optimal"}
+
+
 def test_unknown_solver_names_the_installed_ones():
     for make in (lambda: solve_qp(np.eye(1), np.zeros(1), solver="no-such-solver"),
                  lambda: DenseQP(np.eye(1), None, solver="no-such-solver"),
