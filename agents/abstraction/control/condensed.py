@@ -75,10 +75,10 @@ class CondensedQP:
 
     @cached_property
     def nbytes(self) -> int:
-        """The memory it holds, roughly: its arrays, and H and the rows of the QP twice (the
-        QP's copies and the solver workspace's)."""
+        """The memory it holds, roughly: its arrays, and H and the rows of the QP three times
+        (the QP's copies, their least-distance form and the solver workspace's, ``qp.DenseQP``)."""
         arrays = sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray))
-        return arrays + 2 * (self.qp.H.nbytes + self.qp.A.nbytes)
+        return arrays + 3 * (self.qp.H.nbytes + self.qp.A.nbytes)
 
 
 def condense(mpc, modes, terminal, cell_constraints, soft, Zfix, keys=None) -> CondensedQP:
