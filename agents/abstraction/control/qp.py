@@ -411,8 +411,14 @@ class DenseQP:
         nv = lb.size
         g = sla.solve_triangular(L, f, lower=True, check_finite=False)
         shift = M @ g
-        bupper = np.minimum(np.concatenate([ub, b]) + shift, _INF)
-        blower = np.maximum(np.concatenate([lb, np.full(b.size, -np.inf)]) + shift, -_INF)
+        if self._model is None:     # the bounds' buffers; the rows' lower bounds stay -inf
+            self._bupper, self._blower = np.empty(M.shape[0]), np.full(M.shape[0], -_INF)
+        bupper, blower = self._bupper, self._blower
+        bupper[:nv], bupper[nv:] = ub, b
+        bupper += shift
+        np.minimum(bupper, _INF, out=bupper)
+        np.add(lb, shift[:nv], out=blower[:nv])
+        np.maximum(blower[:nv], -_INF, out=blower[:nv])
         try:
             if self._model is None:
                 self._sense = np.zeros(bupper.size, dtype=np.int32)
