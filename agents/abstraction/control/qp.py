@@ -374,7 +374,7 @@ class DenseQP:
     def _least_distance(self):
         """(L, M) of the least-distance form (class docstring): L the Cholesky factor of H and
         M = [I; A] L^{-T}, by one triangular solve; None where H is not positive definite."""
-        import scipy.linalg as sla
+        from scipy.linalg import blas
 
         try:
             L = np.linalg.cholesky(self.H)
@@ -382,10 +382,12 @@ class DenseQP:
             return None
         nv = self.H.shape[0]
         rows = np.vstack([np.eye(nv), self.A])
-        M = sla.solve_triangular(L, rows.T, lower=True, check_finite=False).T
+        # L X = rows' in place (rows' is rows in Fortran order), so M = X' is C-ordered: no copy
+        # (``scipy.linalg.solve_triangular`` copies its right-hand side, 2-3x the time here)
+        M = blas.dtrsm(1.0, L, rows.T, side=0, lower=1, overwrite_b=1).T
         if not np.isfinite(M).all():
             return None
-        return L, np.ascontiguousarray(M)
+        return L, M
 
     def solve(self, f, b, lb, ub, x0=None) -> QPResult:
         if self.solver != "daqp":
