@@ -80,13 +80,13 @@ def test_the_least_distance_form_has_daqps_solution_on_the_qp_as_posed():
     # doing so when re-solved with new vectors (a wrong shift of b, lb, ub by [I; A] L^{-T} g,
     # or a dropped -0.5 |g|^2, fails here)
     rng = np.random.default_rng(3)
-    for k in range(20):
+    for _ in range(20):
         nv, nr = 6, 15
         F = rng.standard_normal((nv, nv))
         H = F @ F.T + 0.5 * np.eye(nv)
         A = rng.standard_normal((nr, nv))
         qp = DenseQP(H, A)
-        for _ in range(2):
+        for _solve in range(2):
             f, b = rng.standard_normal(nv) * 3, rng.uniform(-0.5, 2.0, nr)
             b[0] = np.inf
             lb, ub = np.full(nv, -0.8), np.full(nv, 0.8)
