@@ -348,7 +348,8 @@ class DenseQP:
     itself (its setup: the inverse factor and its product with A, in plain loops; ~90% of a one-shot
     solve and half of a re-solved condensed QP of parking's 60-step trajectory); handed the
     least-distance form (H = I: its diagonal path, a copy), it runs the same iterations, and the
-    product costs one triangular solve (BLAS ``trsm``), a third of DAQP's time.  The
+    product costs one triangular solve (BLAS ``trsm``; on parking's QPs 0.3 ms replayed, 0.6 ms in
+    the control loop, against DAQP's 0.9-1.3 ms).  The
     multipliers are those of the original rows (bounds first), as DAQP's are.
     """
 
@@ -382,8 +383,9 @@ class DenseQP:
             return None
         nv = self.H.shape[0]
         rows = np.vstack([np.eye(nv), self.A])
-        # L X = rows' in place (rows' is rows in Fortran order), so M = X' is C-ordered: no copy
-        # (``scipy.linalg.solve_triangular`` copies its right-hand side, 2-3x the time here)
+        # L X = rows' in place (rows' is rows in Fortran order), so M = X' is C-ordered and the
+        # right-hand side is not copied (``scipy.linalg.solve_triangular`` copies it: 2-3x the
+        # time replayed hot, about the same in the control loop, where the solve dominates)
         M = blas.dtrsm(1.0, L, rows.T, side=0, lower=1, overwrite_b=1).T
         if not np.isfinite(M).all():
             return None
